@@ -1,0 +1,65 @@
+# Loomlight — all set-up goes through these targets; .venv is created on first use.
+SHELL := /bin/bash
+.DEFAULT_GOAL := help
+
+VENV    ?= .venv
+PY      := $(VENV)/bin/python
+VENV311 ?= .venv311
+PY311   := $(VENV311)/bin/python
+
+# Python 3.13 (bpy 5.3 needs exactly 3.13): from PATH, else from pyenv.
+PYTHON313 ?= $(shell tools/find_python.sh 3.13)
+# Python 3.11 (Blender 4.2-5.0): only for the backend's 3.11 test run.
+PYTHON311 ?= $(shell tools/find_python.sh 3.11)
+
+PRESET  ?= presets/plain-weave.toml
+DEMO    ?= out/plain-weave.loom
+
+.PHONY: help venv venv311 test test-backend test-backend-311 test-addon demo bench extension clean
+
+help:
+	@echo "make demo       bake $(PRESET) into $(DEMO) and write its contact sheet"
+	@echo "make test       run the whole test suite (backend on 3.13 and 3.11, add-on through bpy)"
+	@echo "make bench      print the benchmark figures (docs/benchmarks.md)"
+	@echo "make extension  build and validate dist/loomlight-<version>-<platform>.zip"
+	@echo "make venv       create .venv (Python 3.13, pinned requirements)"
+
+$(VENV)/.installed: requirements.txt requirements-dev.txt
+	@test -n "$(PYTHON313)" || { echo "error: Python 3.13 not found on PATH or through pyenv" >&2; exit 2; }
+	test -x $(PY) || $(PYTHON313) -m venv $(VENV)
+	$(PY) -m pip install --quiet --upgrade pip
+	$(PY) -m pip install --quiet -r requirements-dev.txt
+	touch $@
+
+$(VENV311)/.installed: requirements.txt
+	@test -n "$(PYTHON311)" || { echo "error: Python 3.11 not found on PATH or through pyenv" >&2; exit 2; }
+	test -x $(PY311) || $(PYTHON311) -m venv $(VENV311)
+	$(PY311) -m pip install --quiet --upgrade pip
+	$(PY311) -m pip install --quiet -r requirements.txt pytest==9.2.0
+	touch $@
+
+venv: $(VENV)/.installed
+venv311: $(VENV311)/.installed
+
+test: test-backend test-backend-311 test-addon
+
+test-backend: venv
+	$(PY) -m pytest tests/precompute
+
+test-backend-311: venv311
+	$(PY311) -m pytest tests/precompute
+
+test-addon: venv
+	$(PY) -m pytest tests/addon
+
+demo: venv
+	$(PY) -m precompute bake $(PRESET) --out $(DEMO) --force --contact-sheet $(DEMO:.loom=-contact.png)
+
+bench: venv
+	$(PY) -m precompute.bench heightfield
+
+extension: venv
+	$(PY) tools/build_extension.py --output-dir dist
+
+clean:
+	rm -rf dist wheels out build .pytest_cache

@@ -1,0 +1,7 @@
+"""``python -m precompute``: see :mod:`precompute.cli`."""
+
+import sys
+
+from .cli import main
+
+sys.exit(main())

@@ -1,0 +1,298 @@
+"""Command line: ``python -m precompute <command> …``.
+
+Commands: ``bake`` (a preset into a bundle), ``visibility`` and ``brdf`` (a
+heightfield image into a bundle), ``inspect`` (describe a bundle),
+``contact-sheet`` (a PNG of a bundle's maps). User errors print one line
+``error: …`` on stderr and exit with status 2, writing nothing; a cancelled
+job (SIGINT/SIGTERM) exits with 130, also writing nothing.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import signal
+import sys
+import time
+from pathlib import Path
+from typing import Optional
+
+from . import __version__
+from .errors import CancelledError, LoomlightError
+
+EXIT_USER_ERROR = 2
+EXIT_CANCELLED = 130
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with one-line errors (exit 2) instead of usage dumps."""
+
+    def error(self, message):  # noqa: D401 - argparse API
+        self.exit(EXIT_USER_ERROR, f"error: {self.prog}: {message}\n")
+
+
+class ProgressPrinter:
+    """The CLI's progress callback: a bar on a terminal, lines in logs, or JSON lines.
+
+    Parameters
+    ----------
+    mode : {"bar", "json", "none"}
+    stream : file
+    """
+
+    def __init__(self, mode: str = "bar", stream=None):
+        self.mode = mode
+        self.stream = stream or sys.stderr
+        self.tty = hasattr(self.stream, "isatty") and self.stream.isatty()
+        self._last_t = 0.0
+        self._last_f = -1.0
+        self._started = time.perf_counter()
+
+    def __call__(self, fraction: float, message: str) -> None:
+        if self.mode == "none":
+            return
+        now = time.perf_counter()
+        final = fraction >= 1.0
+        if self.mode == "json":
+            if final or fraction == 0.0 or now - self._last_t > 0.2:
+                self.stream.write(json.dumps({"fraction": round(fraction, 4), "message": message}) + "\n")
+                self.stream.flush()
+                self._last_t = now
+            return
+        if self.tty:
+            if final or now - self._last_t > 0.1:
+                width = 30
+                fill = int(round(fraction * width))
+                line = f"\r[{'#' * fill}{'.' * (width - fill)}] {fraction * 100:5.1f}%  {message[:50]:<50}"
+                self.stream.write(line + ("\n" if final else ""))
+                self.stream.flush()
+                self._last_t = now
+        elif final or fraction - self._last_f >= 0.1:
+            self.stream.write(f"[{fraction * 100:5.1f}%] {message} ({now - self._started:.1f} s)\n")
+            self.stream.flush()
+            self._last_f = fraction
+
+
+def _add_common(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--quiet", action="store_true", help="no progress output")
+    p.add_argument("--progress-format", choices=("bar", "json", "none"), default="bar",
+                   help="progress on stderr: a bar, JSON lines (for the Blender add-on), or nothing")
+    p.add_argument("--max-memory", type=float, metavar="GIB",
+                   help="memory budget in GiB (default: 80%% of the memory available)")
+    p.add_argument("--threads", type=int, metavar="N", help="ray tracing threads (default: all CPUs)")
+
+
+def _add_output(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--out", required=True, metavar="NAME.loom", help="bundle directory to write")
+    p.add_argument("--force", action="store_true", help="replace an existing bundle")
+
+
+def _add_heightfield(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--heightfield", required=True, metavar="FILE",
+                   help="height image (EXR heights in scene units; PNG/TIFF scaled by --height-scale)")
+    p.add_argument("--extent", required=True, type=float, nargs=2, metavar=("X", "Y"),
+                   help="tile size in scene units")
+    p.add_argument("--height-scale", type=float, default=1.0, help="multiply the image values (default 1)")
+    p.add_argument("--directions", type=int, default=128, help="number of directions (default 128)")
+    p.add_argument("--domain", choices=("sphere", "hemisphere"), default="sphere",
+                   help="direction set over the sphere or the upper hemisphere")
+    p.add_argument("--method", choices=("fibonacci", "hammersley"), default="fibonacci")
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--periodic", dest="periodic", action="store_true", default=True,
+                   help="the tile repeats (default)")
+    g.add_argument("--no-periodic", dest="periodic", action="store_false", help="an isolated tile")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of ``python -m precompute``."""
+    ap = _Parser(prog="python -m precompute", description="Loomlight's precompute backend (no Blender needed).")
+    ap.add_argument("--version", action="version", version=f"loomlight {__version__}")
+    sub = ap.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    p = sub.add_parser("bake", help="bake a preset into a bundle")
+    p.add_argument("preset", metavar="PRESET.toml")
+    _add_output(p)
+    p.add_argument("--contact-sheet", metavar="PNG", help="also write a contact sheet of the baked maps")
+    _add_common(p)
+
+    p = sub.add_parser("visibility", help="visibility textures and shadows of a heightfield image")
+    _add_heightfield(p)
+    _add_output(p)
+    _add_common(p)
+
+    p = sub.add_parser("brdf", help="the BRDF table of a heightfield image")
+    _add_heightfield(p)
+    p.add_argument("--lights", type=int, default=16, help="light directions of the table (default 16)")
+    p.add_argument("--views", type=int, default=16, help="view directions of the table (default 16)")
+    p.add_argument("--albedo", type=float, nargs=3, default=(0.8, 0.8, 0.8), metavar=("R", "G", "B"))
+    p.add_argument("--ks", type=float, default=0.0, help="specular coefficient of the micro BRDF")
+    p.add_argument("--exponent", type=float, default=20.0, help="lobe exponent")
+    p.add_argument("--lobe", choices=("phong", "blinn-phong"), default="phong")
+    p.add_argument("--bounces", type=int, default=2, help="scattering bounces (default 2)")
+    _add_output(p)
+    _add_common(p)
+
+    p = sub.add_parser("inspect", help="describe a bundle")
+    p.add_argument("bundle", metavar="NAME.loom")
+    p.add_argument("--json", action="store_true", help="print JSON")
+
+    p = sub.add_parser("contact-sheet", help="write a PNG contact sheet of a bundle's maps")
+    p.add_argument("bundle", metavar="NAME.loom")
+    p.add_argument("--out", required=True, metavar="PNG")
+    return ap
+
+
+def _progress(args) -> Optional[ProgressPrinter]:
+    if getattr(args, "quiet", False):
+        return None
+    return ProgressPrinter(getattr(args, "progress_format", "bar"))
+
+
+def _image_job(args, products, materials, settings_overrides):
+    from . import pipeline, presets
+    from .geometry import heightfields
+
+    tile = heightfields.from_image(args.heightfield, tuple(args.extent), height_scale=args.height_scale,
+                                   periodic=args.periodic)
+    settings = presets.BakeSettings().replace(
+        directions=args.directions, direction_domain=args.domain, direction_method=args.method,
+        **settings_overrides,
+    )
+    name = Path(args.out).stem
+    return pipeline.BakeJob(
+        name=name, height=tile.height, extent=tuple(tile.extent), periodic=tile.periodic,
+        material_ids=tile.material * 0, materials=materials, settings=settings, products=products,
+        source={"heightfield_file": str(Path(args.heightfield).absolute()), "height_scale": args.height_scale},
+    )
+
+
+def _summary_line(path: Path) -> str:
+    from . import bundle
+
+    b = bundle.open(path)
+    s = b.summary()
+    parts = [f"wrote {path}", f"{s['tile']['resolution'][0]}×{s['tile']['resolution'][1]} texels",
+             f"{s['directions'].get('count')} directions", f"{s['bytes'] / 2**20:.1f} MiB"]
+    agree = b.products.get("shadow_ellipses", {}).get("agreement")
+    if agree:
+        parts.append(f"ellipse vs interpolated shadows disagree on {agree['disagreement'] * 100:.1f}% of tests")
+    return "; ".join(parts)
+
+
+def _print_summary(path: Path, quiet: bool) -> None:
+    from . import bundle
+
+    print(_summary_line(path))
+    if quiet:
+        return
+    b = bundle.open(path)
+    t = b.manifest["provenance"]["timings"]
+    print("timings: " + ", ".join(f"{k} {v:.2f} s" for k, v in t.items()))
+    ill = b.products.get("illumination")
+    if ill:
+        for i, m in enumerate(ill["maps"]):
+            d = m["mean_direct"]
+            tot = m["mean_total"]
+            print(f"light {i} {tuple(round(x, 3) for x in m['light'])}: mean radiance direct "
+                  f"{tuple(round(x, 4) for x in d)}, with {ill['bounces']} bounces {tuple(round(x, 4) for x in tot)}")
+
+
+def cmd_bake(args) -> int:
+    from . import pipeline
+
+    prog = _progress(args)
+    path = pipeline.bake_preset(args.preset, args.out, force=args.force, progress=prog,
+                                max_memory=args.max_memory, threads=args.threads)
+    _print_summary(path, args.quiet)
+    if args.contact_sheet:
+        from . import contact_sheet
+
+        contact_sheet.write(path, args.contact_sheet)
+        print(f"wrote {args.contact_sheet}")
+    return 0
+
+
+def cmd_visibility(args) -> int:
+    from . import pipeline
+
+    job = _image_job(args, ("visibility", "shadow_ellipses"), [((0.8, 0.8, 0.8), 0.0, 20.0, "phong")], {})
+    path = pipeline.run_job(job, args.out, force=args.force, progress=_progress(args),
+                            max_memory=args.max_memory, threads=args.threads)
+    _print_summary(path, args.quiet)
+    return 0
+
+
+def cmd_brdf(args) -> int:
+    from . import pipeline
+    from .errors import InputError
+
+    if args.lights < 1 or args.views < 1:
+        raise InputError("--lights and --views must be at least 1")
+    if args.bounces < 0:
+        raise InputError("--bounces must be >= 0")
+    materials = [(tuple(args.albedo), args.ks, args.exponent, args.lobe)]
+    job = _image_job(args, ("visibility", "shadow_ellipses", "brdf"), materials,
+                     {"brdf_lights": args.lights, "brdf_views": args.views, "bounces": args.bounces})
+    path = pipeline.run_job(job, args.out, force=args.force, progress=_progress(args),
+                            max_memory=args.max_memory, threads=args.threads)
+    _print_summary(path, args.quiet)
+    return 0
+
+
+def cmd_inspect(args) -> int:
+    from . import bundle
+
+    b = bundle.open(args.bundle)
+    b.verify()
+    s = b.summary()
+    if args.json:
+        print(json.dumps(s, indent=2, sort_keys=True))
+        return 0
+    print(f"{s['name']} ({s['kind']}, schema {s['schema']}) at {s['path']}")
+    t = s["tile"]
+    print(f"  tile: {t['resolution'][0]}×{t['resolution'][1]} texels, extent {t['extent']}, "
+          f"{'periodic' if t['periodic'] else 'not periodic'}")
+    d = s["directions"]
+    print(f"  directions: {d.get('count')} over the {d.get('domain')} ({d.get('method')})")
+    for name, p in s["products"].items():
+        extra = ", ".join(f"{k}={v}" for k, v in p.items() if k not in ("file", "files", "lobe_file", "materials"))
+        print(f"  {name}" + (f": {extra}" if extra else ""))
+    print(f"  size: {s['bytes'] / 2**20:.2f} MiB; made by loomlight {s['provenance'].get('version')}")
+    return 0
+
+
+def cmd_contact_sheet(args) -> int:
+    from . import contact_sheet
+
+    contact_sheet.write(args.bundle, args.out)
+    print(f"wrote {args.out}")
+    return 0
+
+
+COMMANDS = {
+    "bake": cmd_bake, "visibility": cmd_visibility, "brdf": cmd_brdf,
+    "inspect": cmd_inspect, "contact-sheet": cmd_contact_sheet,
+}
+
+
+def _raise_cancel(signum, frame):
+    raise CancelledError("cancelled")
+
+
+def main(argv=None) -> int:
+    """Run the CLI; returns the exit status."""
+    args = build_parser().parse_args(argv)
+    old = signal.signal(signal.SIGTERM, _raise_cancel)
+    try:
+        return COMMANDS[args.command](args)
+    except CancelledError:
+        print("cancelled; nothing written", file=sys.stderr)
+        return EXIT_CANCELLED
+    except KeyboardInterrupt:
+        print("cancelled; nothing written", file=sys.stderr)
+        return EXIT_CANCELLED
+    except LoomlightError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return EXIT_USER_ERROR
+    finally:
+        signal.signal(signal.SIGTERM, old)

@@ -1,0 +1,371 @@
+"""The bake: from a heightfield tile to a bundle, every product of thesis chapter 6.
+
+Stages (each reports progress): visibility textures S_i → shadow ellipses
+and their agreement with interpolated visibility → the five-ellipse
+curvature model → illumination maps (direct and direct + indirect for the
+preset's lights) → the tile's BRDF table with and without scattering →
+bundle. The output is checked before any work starts and written
+atomically at the end.
+"""
+
+from __future__ import annotations
+
+import os
+import platform
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Optional, Sequence
+
+import numpy as np
+
+from . import __version__
+from . import curvature as curvmod
+from . import directions as dirmod
+from . import gonio, microbrdf, shadows, visibility
+from .bundle import BundleWriter, check_output, to_atlas
+from .errors import InputError, MemoryBudgetError
+from .progress import Progress, report, scaled
+from .transport import Transport, heightfield_lookup
+
+#: Products a bake can make, in the order they are computed.
+PRODUCTS = ("visibility", "shadow_ellipses", "curvature_ellipses", "illumination", "brdf")
+
+#: The BRDF table is simulated on the tile resampled to at most this many
+#: texels per side (it is an average over the tile; 64² keeps its cost low).
+BRDF_MAX_RESOLUTION = 64
+
+
+@dataclass(frozen=True)
+class BakeJob:
+    """Everything a bake needs, independent of where it came from (preset, CLI flags, Blender).
+
+    Attributes
+    ----------
+    name : str
+    height : (H,W) float64
+    extent : (2,) float
+    periodic : bool
+    material_ids : (H,W) int
+    materials : sequence of (albedo, specular, exponent, lobe) or MaterialSpec
+    settings : BakeSettings-like
+        ``directions``, ``direction_domain``, ``direction_method``, ``bounces``,
+        ``environment``, ``lights``, ``view``, ``brdf_lights``, ``brdf_views``,
+        ``curvature_step``, ``seed``.
+    products : tuple of str
+        Which of :data:`PRODUCTS` to make.
+    source : dict
+        Provenance of the inputs (preset path and digest, image file …).
+    """
+
+    name: str
+    height: np.ndarray
+    extent: tuple
+    periodic: bool
+    material_ids: np.ndarray
+    materials: Sequence
+    settings: object
+    products: tuple = PRODUCTS
+    source: dict = field(default_factory=dict)
+
+
+# ----------------------------------------------------------------- memory
+def memory_budget(max_memory: Optional[float] = None) -> int:
+    """Bytes a job may use: ``max_memory`` GiB if given, else ``$LOOMLIGHT_MAX_MEMORY`` GiB,
+    else 80 % of the memory available now."""
+    if max_memory is None and os.environ.get("LOOMLIGHT_MAX_MEMORY"):
+        try:
+            max_memory = float(os.environ["LOOMLIGHT_MAX_MEMORY"])
+        except ValueError:
+            raise InputError("LOOMLIGHT_MAX_MEMORY must be a number of GiB") from None
+    if max_memory is not None:
+        if not max_memory > 0:
+            raise InputError("the memory budget must be a positive number of GiB")
+        return int(max_memory * 2**30)
+    try:
+        with open("/proc/meminfo") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return int(int(line.split()[1]) * 1024 * 0.8)
+    except OSError:  # pragma: no cover - not Linux
+        pass
+    return 8 * 2**30  # pragma: no cover
+
+
+def estimate_memory(rows: int, cols: int, n_directions: int, products: Sequence[str], bounces: int,
+                    specular: bool) -> int:
+    """Rough peak bytes of a bake (the largest stage plus what stays resident).
+
+    Per (direction, texel) pair: the visibility textures keep 13 B; building
+    the lookup table needs about 150 B transiently and keeps 45 B; the
+    transport keeps 24 B per bounce; the curvature model's bent directions
+    need about 120 B transiently. Fixed: ray batches and scatter chunks.
+    """
+    pairs = rows * cols * n_directions
+    resident = 13 * pairs
+    stages = [90 * pairs]  # visibility: result conversions (tracing batches are bounded)
+    if "curvature_ellipses" in products:
+        stages.append(140 * pairs)
+    if "illumination" in products or "brdf" in products:
+        stages.append(150 * pairs + 24 * max(1, bounces) * pairs)
+    fixed = 300 * 2**20 + (120 * 2**20 if specular else 0)
+    return int(resident + max(stages) + fixed)
+
+
+def check_memory(job: BakeJob, max_memory: Optional[float] = None) -> int:
+    """Raise :class:`MemoryBudgetError` if the job's estimate exceeds the budget; return the estimate."""
+    rows, cols = job.height.shape
+    s = job.settings
+    specular = any((m.specular if hasattr(m, "specular") else m[1]) > 0 for m in job.materials)
+    est = estimate_memory(rows, cols, int(s.directions), job.products, int(s.bounces), specular)
+    budget = memory_budget(max_memory)
+    if est > budget:
+        raise MemoryBudgetError(est, budget, f"baking {rows}×{cols} texels × {s.directions} directions")
+    return est
+
+
+# ------------------------------------------------------------------ stages
+def _resample(height: np.ndarray, ids: np.ndarray, size: int):
+    """Nearest-texel resampling of a tile to at most ``size`` texels per side."""
+    rows, cols = height.shape
+    r, c = min(rows, size), min(cols, size)
+    if (r, c) == (rows, cols):
+        return height, ids
+    ri = ((np.arange(r) + 0.5) * rows / r).astype(int)
+    ci = ((np.arange(c) + 0.5) * cols / c).astype(int)
+    return height[np.ix_(ri, ci)], ids[np.ix_(ri, ci)]
+
+
+def _lights(settings) -> np.ndarray:
+    l = np.asarray(settings.lights, dtype=np.float64).reshape(-1, 3)
+    return l / np.linalg.norm(l, axis=1, keepdims=True)
+
+
+def run_job(job: BakeJob, out, *, force: bool = False, progress: Progress = None,
+            max_memory: Optional[float] = None, threads: Optional[int] = None) -> Path:
+    """Bake ``job`` into the bundle ``out`` (see the module docstring).
+
+    Parameters
+    ----------
+    job : BakeJob
+    out : path-like
+        ``NAME.loom``.
+    force : bool
+        Replace an existing bundle.
+    progress : callable, optional
+        ``(fraction, message)``; may raise CancelledError to stop.
+    max_memory : float, optional
+        Memory budget in GiB.
+    threads : int, optional
+        Ray tracing threads.
+
+    Returns
+    -------
+    Path of the bundle.
+    """
+    out = check_output(out, force)
+    h, e = visibility.validate_heightfield(job.height, job.extent)
+    s = job.settings
+    unknown = set(job.products) - set(PRODUCTS)
+    if unknown:
+        raise InputError(f"unknown products: {', '.join(sorted(unknown))}")
+    if int(s.directions) < 3:
+        raise InputError(f"need at least 3 directions, got {s.directions}")
+    brdf = microbrdf.from_materials(job.material_ids, job.materials)
+    est = check_memory(job, max_memory)
+    timings: dict[str, float] = {}
+    stats: dict = {}
+    wanted = set(job.products)
+    # Progress shares of the stages (rough cost).
+    plan = [("visibility", 0.3), ("shadow_ellipses", 0.05), ("curvature_ellipses", 0.1),
+            ("illumination", 0.15), ("brdf", 0.35), ("write", 0.05)]
+    plan = [(k, w) for k, w in plan if k in wanted or k in ("visibility", "write")]
+    total_w = sum(w for _, w in plan)
+    spans, acc = {}, 0.0
+    for k, w in plan:
+        spans[k] = (acc / total_w, (acc + w) / total_w)
+        acc += w
+
+    def stage(name):
+        return scaled(progress, *spans[name])
+
+    report(progress, 0.0, "starting")
+    t0 = time.perf_counter()
+    dset = dirmod.make(int(s.directions), s.direction_domain, s.direction_method)
+    timings["directions"] = time.perf_counter() - t0
+
+    t0 = time.perf_counter()
+    scene = visibility.heightfield_scene(h, e, job.periodic)
+    vis = visibility.heightfield(h, e, dset, job.periodic, threads=threads, progress=stage("visibility"),
+                                 scene=scene)
+    timings["visibility"] = time.perf_counter() - t0
+    stats["escaped_fraction_upper"] = float(vis.escaped[vis.directions[:, 2] > 0].mean()) \
+        if np.any(vis.directions[:, 2] > 0) else 0.0
+
+    ell = agree = curv = None
+    if "shadow_ellipses" in wanted:
+        t0 = time.perf_counter()
+        ell = shadows.ellipses(vis, progress=stage("shadow_ellipses"))
+        timings["shadow_ellipses"] = time.perf_counter() - t0
+        agree = shadows.agreement(vis, ell, direction_set=dset)
+        stats["ellipse_agreement"] = agree.as_dict()
+    if "curvature_ellipses" in wanted:
+        t0 = time.perf_counter()
+        curv = curvmod.curvature_ellipses(vis, float(s.curvature_step), progress=stage("curvature_ellipses"))
+        timings["curvature_ellipses"] = time.perf_counter() - t0
+
+    maps = []
+    if "illumination" in wanted:
+        t0 = time.perf_counter()
+        table = heightfield_lookup(vis)
+        tr = Transport(table, brdf)
+        lights = _lights(s)
+        env = np.asarray(s.environment, dtype=np.float64)
+        env = env if np.any(env > 0) else None
+        sub = stage("illumination")
+        for i, l in enumerate(lights):
+            lv = shadows.ray_traced(vis, l, scene)
+            res = tr.run(l, s.view, bounces=int(s.bounces), light_visibility=lv, environment=env,
+                         progress=scaled(sub, i / len(lights), (i + 1) / len(lights)))
+            maps.append((l, res))
+        timings["illumination"] = time.perf_counter() - t0
+        del table, tr
+
+    table_brdf = None
+    if "brdf" in wanted:
+        t0 = time.perf_counter()
+        hb, ib = _resample(h, np.asarray(job.material_ids), BRDF_MAX_RESOLUTION)
+        vis_b = vis if hb.shape == h.shape else visibility.heightfield(hb, e, dset, job.periodic, threads=threads)
+        brdf_b = microbrdf.from_materials(ib, job.materials)
+        lights = dirmod.hemisphere(int(s.brdf_lights), "fibonacci").vectors
+        views = dirmod.hemisphere(int(s.brdf_views), "fibonacci").vectors
+        table_brdf = gonio.heightfield_brdf(vis_b, brdf_b, lights, views, bounces=int(s.bounces),
+                                            progress=stage("brdf"))
+        timings["brdf"] = time.perf_counter() - t0
+        stats["brdf_resolution"] = list(hb.shape)
+
+    t0 = time.perf_counter()
+    with BundleWriter(out, force=force) as w:
+        products: dict = {}
+        products["height"] = {"file": w.image("height.exr", h.astype(np.float32), dtype="float", channels=["Y"])}
+        products["normals"] = {"file": w.image("normals.exr", vis.normals, dtype="half", channels=["R", "G", "B"])}
+        mat = np.concatenate([brdf.albedo, brdf.specular[..., None]], axis=-1)
+        lobe = np.stack([brdf.exponent, brdf.blinn.astype(np.float32)], axis=-1)
+        products["material"] = {
+            "file": w.image("material.exr", mat, dtype="half", channels=["R", "G", "B", "A"]),
+            "lobe_file": w.image("material_lobe.exr", lobe, dtype="float", channels=["R", "G"]),
+            "materials": [_material_dict(m) for m in job.materials],
+        }
+        stack = np.zeros(vis.hit_uv.shape[:3] + (4,), np.float32)
+        stack[..., :2] = np.nan_to_num(vis.hit_uv, nan=0.0)
+        stack[..., 2] = vis.distance
+        stack[..., 3] = (~vis.escaped).astype(np.float32)
+        products["visibility"] = {
+            "file": w.image("visibility.exr", to_atlas(stack), dtype="float", channels=["R", "G", "B", "A"]),
+            "layout": {"tiles": len(dset), "tile_size": list(h.shape),
+                       "columns": int(np.ceil(np.sqrt(len(dset))))},
+        }
+        if ell is not None:
+            e0, e1 = ell.packed()
+            products["shadow_ellipses"] = {
+                "files": [w.image("ellipse_0.exr", e0, dtype="half", channels=["R", "G", "B"]),
+                          w.image("ellipse_1.exr", e1, dtype="half", channels=["R", "G", "B"])],
+                "agreement": agree.as_dict(),
+            }
+        if curv is not None:
+            files = {}
+            for key in ("base", "d_dx", "d_dy"):
+                arr = getattr(curv, key)
+                files[key] = [
+                    w.image(f"curvature_{key}_0.exr", arr[..., 0:3], dtype="float", channels=["R", "G", "B"]),
+                    w.image(f"curvature_{key}_1.exr", arr[..., 3:6], dtype="float", channels=["R", "G", "B"]),
+                ]
+            products["curvature_ellipses"] = {"step": curv.step, "files": files}
+        if maps:
+            entries = []
+            for i, (l, res) in enumerate(maps):
+                entries.append({
+                    "light": l.tolist(),
+                    "direct": w.image(f"light{i}_direct.exr", res.direct, dtype="half", channels=["R", "G", "B"]),
+                    "total": w.image(f"light{i}_total.exr", res.total, dtype="half", channels=["R", "G", "B"]),
+                    "mean_direct": res.direct.reshape(-1, 3).mean(axis=0).tolist(),
+                    "mean_total": res.total.reshape(-1, 3).mean(axis=0).tolist(),
+                })
+            products["illumination"] = {
+                "view": list(map(float, np.asarray(s.view, dtype=np.float64) / np.linalg.norm(s.view))),
+                "bounces": int(s.bounces), "shadows": "rays", "irradiance": 1.0,
+                "environment": list(map(float, s.environment)), "maps": entries,
+            }
+        if table_brdf is not None:
+            products["brdf"] = {
+                "lights": table_brdf.lights.tolist(), "views": table_brdf.views.tolist(),
+                "files": {
+                    "values": w.image("brdf.exr", table_brdf.values, dtype="float", channels=["R", "G", "B"]),
+                    "direct": w.image("brdf_direct.exr", table_brdf.direct, dtype="float", channels=["R", "G", "B"]),
+                },
+                "transparency": table_brdf.transparency.tolist(),
+                "bounces": table_brdf.bounces, "shadowing": "interpolated",
+                "resolution": stats.get("brdf_resolution"),
+            }
+        timings["write"] = time.perf_counter() - t0
+        manifest = {
+            "name": job.name,
+            "kind": "heightfield",
+            "tile": {"resolution": list(h.shape), "extent": [float(e[0]), float(e[1])],
+                     "periodic": bool(job.periodic)},
+            "directions": {"domain": dset.domain, "method": dset.method, "count": len(dset),
+                           "vectors": dset.vectors.tolist()},
+            "products": products,
+            "parameters": _settings_dict(s),
+            "statistics": stats,
+            "provenance": {
+                "tool": "loomlight", "version": __version__, "seed": int(getattr(s, "seed", 0)),
+                "python": platform.python_version(), "numpy": np.__version__,
+                "memory_estimate": est, "timings": {k: round(v, 4) for k, v in timings.items()},
+                **job.source,
+            },
+        }
+        path = w.commit(manifest)
+    report(progress, 1.0, f"wrote {path.name}")
+    return path
+
+
+def _material_dict(m) -> dict:
+    if hasattr(m, "albedo"):
+        return {"name": getattr(m, "name", ""), "albedo": list(map(float, m.albedo)),
+                "specular": float(m.specular), "exponent": float(m.exponent), "lobe": m.lobe}
+    alb, ks, n, lobe = m
+    return {"albedo": list(map(float, np.broadcast_to(alb, (3,)))), "specular": float(ks),
+            "exponent": float(n), "lobe": lobe}
+
+
+def _settings_dict(s) -> dict:
+    from dataclasses import asdict, is_dataclass
+
+    d = asdict(s) if is_dataclass(s) else dict(vars(s))
+    return {k: (list(v) if isinstance(v, tuple) else v) for k, v in d.items()}
+
+
+# ------------------------------------------------------------ entry points
+def job_from_preset(preset, products: Sequence[str] = PRODUCTS) -> BakeJob:
+    """A :class:`BakeJob` from a preset file path or a loaded preset."""
+    from . import presets
+
+    p = presets.load(preset) if isinstance(preset, (str, os.PathLike)) else preset
+    tile = p.tile()
+    source = {"preset": p.name, "preset_sha256": p.digest()}
+    if isinstance(preset, (str, os.PathLike)):
+        source["preset_file"] = str(Path(preset).absolute())
+    return BakeJob(
+        name=p.name, height=tile.height, extent=tuple(tile.extent), periodic=tile.periodic,
+        material_ids=tile.material, materials=tuple(p.materials), settings=p.bake,
+        products=tuple(products), source=source,
+    )
+
+
+def bake_preset(preset, out, *, force: bool = False, progress: Progress = None,
+                max_memory: Optional[float] = None, threads: Optional[int] = None) -> Path:
+    """Bake a preset (path or loaded preset) into the bundle ``out``; see :func:`run_job`."""
+    check_output(out, force)  # fail before loading or building anything
+    return run_job(job_from_preset(preset), out, force=force, progress=progress,
+                   max_memory=max_memory, threads=threads)

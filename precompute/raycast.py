@@ -1,0 +1,336 @@
+"""Ray casting against one tile of micro geometry with embreex, periodic tiles exact.
+
+A periodic tile is replicated K×K (K = 3) into one Embree scene. A ray starts
+in the central copy; when it leaves the replicated block through a side
+without hitting anything, it re-enters through the opposite side (shifted by
+K periods, which the geometry repeats exactly) and continues. It escapes when
+it leaves the slab between the lowest and highest point of the geometry. So
+hits in neighbouring periods (thesis Fig. 6.3) are found exactly, however far
+away, up to ``max_reentries`` re-entries.
+
+embreex releases the GIL while tracing, so rays are split into chunks traced
+by a thread pool.
+"""
+
+from __future__ import annotations
+
+import os
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
+from typing import Optional
+
+import numpy as np
+
+from .errors import InputError
+from .progress import Progress, report
+
+#: Copies per axis of a periodic tile in the scene (odd: the origin's copy is central).
+REPLICAS = 3
+
+
+@dataclass(frozen=True)
+class RayHits:
+    """Result of :meth:`TileScene.trace`.
+
+    Attributes
+    ----------
+    hit : (R,) bool
+        True where the ray hit the geometry.
+    distance : (R,) float64
+        Distance along the (unwrapped) ray to the hit; for escaped rays the
+        distance at which the ray left the slab of the geometry (inf for
+        rays that never left it, i.e. ran out of re-entries).
+    position : (R,3) float64
+        Hit point in tile space, x/y wrapped into the base period for
+        periodic tiles; NaN where the ray escaped.
+    face : (R,) int64
+        Index of the hit triangle of the tile mesh, -1 where escaped.
+    barycentric : (R,2) float64
+        Embree's (u, v) on that triangle: p = (1-u-v)·v0 + u·v1 + v·v2.
+    reentries : (R,) int32
+        How often each ray re-entered the tile block.
+    """
+
+    hit: np.ndarray
+    distance: np.ndarray
+    position: np.ndarray
+    face: np.ndarray
+    barycentric: np.ndarray
+    reentries: np.ndarray
+
+    @property
+    def escaped(self) -> np.ndarray:
+        """(R,) bool, the complement of :attr:`hit`."""
+        return ~self.hit
+
+
+def default_threads() -> int:
+    """Worker threads for tracing: the CPUs this process may use."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # pragma: no cover - not Linux
+        return max(1, os.cpu_count() or 1)
+
+
+class TileScene:
+    """An Embree scene of one tile of micro geometry.
+
+    Parameters
+    ----------
+    vertices : (V,3) array_like of float
+        Tile mesh vertices in scene units (z along the macro normal).
+    faces : (F,3) array_like of int
+        Triangles.
+    period : (2,) array_like of float or None
+        Tile period (x, y) for a periodic tile; None for an isolated tile,
+        whose rays escape when they leave the tile's bounding box.
+    origin : (2,) array_like of float, optional
+        Lower corner (x, y) of the base period; defaults to the vertices'
+        minimum. Hit positions are wrapped into ``[origin, origin + period)``.
+    robust : bool
+        Embree's robust (watertight) traversal, so rays through shared edges
+        and vertices of the regular heightfield grid are not lost.
+    replicas : int
+        Odd number of copies per axis of a periodic tile in the scene. More
+        copies mean fewer re-entries but a larger scene.
+    """
+
+    def __init__(self, vertices, faces, period=None, origin=None, robust: bool = True,
+                 replicas: int = REPLICAS):
+        from embreex import rtcore_scene
+        from embreex.mesh_construction import TriangleMesh
+
+        v = np.asarray(vertices, dtype=np.float64)
+        f = np.asarray(faces, dtype=np.int64)
+        if v.ndim != 2 or v.shape[1] != 3 or len(v) < 3:
+            raise InputError("tile mesh needs at least 3 vertices of 3 coordinates")
+        if f.ndim != 2 or f.shape[1] != 3 or len(f) == 0:
+            raise InputError("tile mesh needs at least one triangle")
+        if not np.all(np.isfinite(v)):
+            raise InputError("tile mesh has non-finite vertex coordinates")
+        self.vertices = v
+        self.faces = f
+        self.n_faces = len(f)
+        self.periodic = period is not None
+        lo, hi = v.min(axis=0), v.max(axis=0)
+        scale = float(np.max(hi - lo)) or 1.0
+        # Slab margin: rays have left the geometry once beyond it.
+        margin = 1e-6 * scale
+        self.z_range = (lo[2] - margin, hi[2] + margin)
+        if self.periodic:
+            p = np.asarray(period, dtype=np.float64)
+            if p.shape != (2,) or not np.all(np.isfinite(p)) or np.any(p <= 0):
+                raise InputError(f"tile period must be two positive numbers, got {period!r}")
+            self.period = p
+            self.origin = lo[:2].copy() if origin is None else np.asarray(origin, dtype=np.float64)
+            if replicas < 1 or replicas % 2 == 0:
+                raise ValueError("replicas must be a positive odd number")
+            self.replicas = replicas
+            k = replicas // 2
+            shifts = [(a, b) for b in range(-k, k + 1) for a in range(-k, k + 1)]
+            copies = [v + np.array([a * p[0], b * p[1], 0.0]) for a, b in shifts]
+            scene_v = np.concatenate(copies)
+            scene_f = np.concatenate([f + i * len(v) for i in range(len(shifts))])
+            self._copy_shift = np.array(shifts, dtype=np.float64) * p  # (K², 2)
+            # Block of the K×K copies that rays live in between re-entries.
+            self.box_lo = self.origin - k * p
+            self.box_hi = self.origin + (k + 1) * p
+        else:
+            self.period = None
+            self.replicas = 1
+            self.origin = lo[:2].copy()
+            scene_v, scene_f = v, f
+            self._copy_shift = np.zeros((1, 2))
+            self.box_lo = lo[:2] - margin
+            self.box_hi = hi[:2] + margin
+        self._scene = rtcore_scene.EmbreeScene(robust=robust)
+        # Keep a reference: embreex does not copy the buffers for us to free.
+        self._mesh = TriangleMesh(
+            self._scene, scene_v.astype(np.float32), scene_f.astype(np.int32)
+        )
+
+    # ------------------------------------------------------------------ tracing
+    def raw(self, origins: np.ndarray, directions: np.ndarray) -> np.ndarray:
+        """One plain embreex call (no re-entry, one thread): hit distance, inf on miss.
+
+        Only for benchmarks: the throughput baseline of :meth:`trace`.
+        """
+        o = np.ascontiguousarray(origins, dtype=np.float32)
+        d = np.ascontiguousarray(directions, dtype=np.float32)
+        res = self._scene.run(o, d, output=1)
+        t = res["tfar"].astype(np.float64)
+        t[res["primID"] < 0] = np.inf
+        return t
+
+    def trace(
+        self,
+        origins,
+        directions,
+        *,
+        max_reentries: Optional[int] = None,
+        threads: Optional[int] = None,
+        chunk: int = 65536,
+        progress: Progress = None,
+    ) -> RayHits:
+        """Trace rays, re-entering periodic tiles through the opposite side.
+
+        Parameters
+        ----------
+        origins : (R,3) array_like of float
+            Ray origins; for periodic tiles inside (or within a small margin
+            of) the base period ``[origin, origin + period)``.
+        directions : (R,3) array_like of float
+            Unit ray directions.
+        max_reentries : int, optional
+            Cap on re-entries per ray (the thesis uses 50 for near-horizontal
+            rays in 9.3.1). Default: enough for any ray that is not exactly
+            horizontal to cross the whole height of the tile.
+        threads : int, optional
+            Worker threads; default all usable CPUs.
+        chunk : int
+            Rays per task.
+        progress : callable, optional
+            ``(fraction, message)`` after each chunk.
+
+        Returns
+        -------
+        RayHits
+        """
+        o = np.asarray(origins, dtype=np.float64)
+        d = np.asarray(directions, dtype=np.float64)
+        if o.shape != d.shape or o.ndim != 2 or o.shape[1] != 3:
+            raise InputError("origins and directions must both be (R,3)")
+        n = len(o)
+        if max_reentries is None:
+            max_reentries = self._default_reentries(d)
+        hit = np.zeros(n, dtype=bool)
+        dist = np.full(n, np.inf)
+        pos = np.full((n, 3), np.nan)
+        face = np.full(n, -1, dtype=np.int64)
+        bary = np.zeros((n, 2))
+        reent = np.zeros(n, dtype=np.int32)
+        bounds = [(s, min(n, s + chunk)) for s in range(0, n, chunk)]
+        if not bounds:
+            return RayHits(hit, dist, pos, face, bary, reent)
+
+        def work(b):
+            s, e = b
+            out = self._trace_chunk(o[s:e], d[s:e], max_reentries)
+            hit[s:e], dist[s:e], pos[s:e], face[s:e], bary[s:e], reent[s:e] = out
+            return e - s
+
+        nthreads = threads or default_threads()
+        done = 0
+        if nthreads == 1 or len(bounds) == 1:
+            for b in bounds:
+                done += work(b)
+                report(progress, done / n, "tracing rays")
+        else:
+            with ThreadPoolExecutor(max_workers=nthreads) as pool:
+                for k in pool.map(work, bounds):
+                    done += k
+                    report(progress, done / n, "tracing rays")
+        return RayHits(hit, dist, pos, face, bary, reent)
+
+    def _default_reentries(self, d: np.ndarray) -> int:
+        if not self.periodic:
+            return 0
+        dz = np.abs(d[:, 2])
+        dz = dz[dz > 1e-9]
+        if len(dz) == 0:
+            return 50
+        # Horizontal run needed to cross the slab at the shallowest slope,
+        # in units of the block width a ray crosses between re-entries.
+        height = self.z_range[1] - self.z_range[0]
+        run = height / dz.min()
+        width = self.replicas * float(self.period.min())
+        return int(min(10000, np.ceil(run / width) + 2))
+
+    def _trace_chunk(self, o, d, max_reentries):
+        n = len(o)
+        hit = np.zeros(n, dtype=bool)
+        dist = np.full(n, np.inf)
+        pos = np.full((n, 3), np.nan)
+        face = np.full(n, -1, dtype=np.int64)
+        bary = np.zeros((n, 2))
+        reent = np.zeros(n, dtype=np.int32)
+        cur = o.copy()
+        travelled = np.zeros(n)
+        active = np.arange(n)
+        zlo, zhi = self.z_range
+        with np.errstate(divide="ignore", invalid="ignore"):
+            inv = 1.0 / d
+        for leg in range(max_reentries + 1):
+            if len(active) == 0:
+                break
+            p = cur[active]
+            dd = d[active]
+            iv = inv[active]
+            # Distance to leave the x/y block and the z slab along the ray.
+            t_side = np.full(len(active), np.inf)
+            for ax in (0, 1):
+                lo_t = (self.box_lo[ax] - p[:, ax]) * iv[:, ax]
+                hi_t = (self.box_hi[ax] - p[:, ax]) * iv[:, ax]
+                t_ax = np.where(dd[:, ax] > 0, hi_t, np.where(dd[:, ax] < 0, lo_t, np.inf))
+                t_side = np.minimum(t_side, t_ax)
+            t_side = np.maximum(t_side, 0.0)
+            t_z = np.where(
+                dd[:, 2] > 0, (zhi - p[:, 2]) * iv[:, 2],
+                np.where(dd[:, 2] < 0, (zlo - p[:, 2]) * iv[:, 2], np.inf),
+            )
+            t_z = np.maximum(t_z, 0.0)
+            t_end = np.minimum(t_side, t_z)
+            res = self._scene.run(
+                p.astype(np.float32), dd.astype(np.float32),
+                dists=np.minimum(t_end, 3.0e38).astype(np.float32), output=1,
+            )
+            prim = res["primID"].astype(np.int64)
+            got = prim >= 0
+            if np.any(got):
+                idx = active[got]
+                pr = prim[got]
+                # Copies share the base triangle's coordinates, which lie in the base period.
+                base = pr % self.n_faces
+                u = res["u"][got].astype(np.float64)
+                v = res["v"][got].astype(np.float64)
+                tri = self.vertices[self.faces[base]]  # (h,3,3)
+                pt = (1 - u - v)[:, None] * tri[:, 0] + u[:, None] * tri[:, 1] + v[:, None] * tri[:, 2]
+                hit[idx] = True
+                dist[idx] = travelled[idx] + res["tfar"][got].astype(np.float64)
+                face[idx] = base
+                bary[idx, 0] = u
+                bary[idx, 1] = v
+                pos[idx] = pt
+            miss = ~got
+            escaped_z = miss & (t_z <= t_side)
+            if np.any(escaped_z):
+                idx = active[escaped_z]
+                dist[idx] = travelled[idx] + t_z[escaped_z]
+            wrap = miss & (t_z > t_side)
+            if not self.periodic:
+                # An isolated tile: leaving the box is escaping it.
+                if np.any(wrap):
+                    idx = active[wrap]
+                    dist[idx] = travelled[idx] + t_side[wrap]
+                break
+            if not np.any(wrap) or leg == max_reentries:
+                break
+            idx = active[wrap]
+            tw = t_side[wrap]
+            q = p[wrap] + tw[:, None] * dd[wrap]
+            width = self.replicas * self.period
+            tol = 1e-9 * float(width.max())
+            for ax in (0, 1):
+                right = (dd[wrap, ax] > 0) & (q[:, ax] >= self.box_hi[ax] - tol)
+                left = (dd[wrap, ax] < 0) & (q[:, ax] <= self.box_lo[ax] + tol)
+                q[right, ax] -= width[ax]
+                q[left, ax] += width[ax]
+            cur[idx] = q
+            travelled[idx] += tw
+            reent[idx] += 1
+            active = idx
+        if self.periodic:
+            ok = hit
+            xy = pos[ok, :2]
+            pos[ok, :2] = self.origin + np.mod(xy - self.origin, self.period)
+        return hit, dist, pos, face, bary, reent

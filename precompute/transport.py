@@ -1,0 +1,419 @@
+"""Indirect light in micro geometry with the Method of Dependent Tests (thesis 6.2.2–6.2.5).
+
+All texels share the same sample directions d_i (the direction set of the
+visibility textures), so each step of a light path is one SIMD-style
+operation over the whole texture: a "bump mapping" evaluation of the micro
+BRDF with fixed directions, and a dependent lookup through S_i of what the
+texels see.
+
+Radiance is tracked per texel q and per *outgoing* direction −d_i (back
+toward whoever sees q along d_i), because a non-Lambertian micro BRDF makes
+it direction dependent:
+
+    Y_0[i, q]  = f(q, l → −d_i) ⟨n_q, l⟩⁺ V(q, l) E  +  environment seen by q, reflected toward −d_i
+    Z^k_j(q)   = w_j(q) · Y_{k−1}[j, S_j[q]]                (0 where ray j escaped)
+    Y_k[i, q]  = Σ_j f(q, d_j → −d_i) Z^k_j(q)
+    L_k(p, v)  = Σ_j f(p, d_j → v) w_j(p) Y_{k−1}[j, S_j[p]]   (the eye's point, bilinear)
+
+with w_j(p) = ω_j ⟨n_p, d_j⟩⁺ the cosine-weighted solid angle of direction j
+at p, normalized per texel so that Σ_j w_j(p) = π (the exact cosine
+integral): a Lambertian surface then conserves energy exactly in the
+discrete system, whatever the direction count. As in the thesis (6.2.2),
+primary lookups (from the point the viewer sees) interpolate bilinearly,
+secondary ones take the nearest texel.
+
+The same code serves any discretization that provides, per texel and
+direction, the hit texel (a :class:`LookupTable`): heightfield textures now,
+atlas textures and vertex tables later.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Optional, Sequence
+
+import numpy as np
+
+from .errors import InputError
+from .microbrdf import MicroBRDF, lobe_from_cosines
+from .progress import Progress, report
+from .texels import bilinear_taps, nearest_texel
+
+#: Texels per chunk in the N×N specular scattering step (bounds its memory).
+SCATTER_CHUNK_ELEMENTS = 1 << 22
+
+
+@dataclass
+class LookupTable:
+    """Per texel and direction: what the texel sees (from visibility data).
+
+    Attributes
+    ----------
+    directions : (N,3) float64
+        Sample directions d_i.
+    normals : (T,3) float32
+        Texel normals (T texels, flattened).
+    weights : (N,T) float32
+        w_i(p): cosine-weighted solid angle of direction i at texel p
+        (importance-weighted for curved bases), Σ_i w_i(p) = π.
+    cosines : (N,T) float32
+        Signed ⟨n_p, d_i⟩.
+    escaped : (N,T) bool
+        Ray i from texel p left the geometry.
+    nearest : (N,T) int32
+        Flat index of the texel nearest to the hit (0 where escaped).
+    bilinear_index : (N,T,4) int32
+        Flat indices of the four texels around the hit.
+    bilinear_weight : (N,T,4) float32
+        Their bilinear weights (0 where escaped).
+    local_directions : (N,T,3) float32 or None
+        Per-texel directions when the base is curved (thesis 6.4); None for
+        the flat case where every texel uses ``directions``.
+    """
+
+    directions: np.ndarray
+    normals: np.ndarray
+    weights: np.ndarray
+    cosines: np.ndarray
+    escaped: np.ndarray
+    nearest: np.ndarray
+    bilinear_index: np.ndarray
+    bilinear_weight: np.ndarray
+    local_directions: Optional[np.ndarray] = None
+    shape: tuple = field(default=())
+
+    @property
+    def n_directions(self) -> int:
+        return len(self.directions)
+
+    @property
+    def n_texels(self) -> int:
+        return self.normals.shape[0]
+
+    def lookup_nearest(self, y: np.ndarray) -> np.ndarray:
+        """y (N,T,C) per-direction texture → (N,T,C) value at each ray's hit (nearest texel, 0 if escaped)."""
+        out = np.take_along_axis(y, self.nearest[..., None].astype(np.intp), axis=1)
+        out[self.escaped] = 0.0
+        return out
+
+    def lookup_bilinear(self, y: np.ndarray) -> np.ndarray:
+        """y (N,T,C) → (N,T,C) bilinearly interpolated value at each ray's hit (0 if escaped)."""
+        n, t, c = y.shape
+        idx = self.bilinear_index.reshape(n, t * 4).astype(np.intp)
+        g = np.take_along_axis(y, idx[..., None], axis=1).reshape(n, t, 4, c)
+        return np.einsum("ntkc,ntk->ntc", g, self.bilinear_weight)
+
+
+def solid_angles(vis) -> np.ndarray:
+    """(N,) solid angle per direction: triangle-fan areas when the set is known, else 4π/N."""
+    dset = getattr(vis, "direction_set", None)
+    n = len(vis.directions)
+    if dset is not None and hasattr(dset, "fan_areas") and len(dset) == n:
+        return np.asarray(dset.fan_areas(), dtype=np.float64)
+    return np.full(n, 4 * np.pi / n)
+
+
+def heightfield_lookup(vis, importance: Optional[np.ndarray] = None,
+                       local_directions: Optional[np.ndarray] = None) -> LookupTable:
+    """Build the :class:`LookupTable` of heightfield visibility textures.
+
+    Parameters
+    ----------
+    vis : HeightfieldVisibility
+    importance : (N,H,W) float, optional
+        Relative importance of each direction per texel (thesis 6.4,
+        :func:`precompute.curvature.importance_weights`); 1 if omitted.
+    local_directions : (N,H,W,3) float, optional
+        Per-texel directions for a curved base (thesis 6.4); cosines are
+        taken against these.
+
+    Returns
+    -------
+    LookupTable
+    """
+    rows, cols = vis.shape
+    t = rows * cols
+    d = np.asarray(vis.directions, dtype=np.float64)
+    n = len(d)
+    normals = np.asarray(vis.normals, dtype=np.float64).reshape(t, 3)
+    if local_directions is not None:
+        ld = np.asarray(local_directions, dtype=np.float64).reshape(n, t, 3)
+        cos = np.einsum("ntc,tc->nt", ld, normals)
+    else:
+        ld = None
+        cos = d @ normals.T  # (N,T)
+    w = solid_angles(vis)[:, None] * np.clip(cos, 0.0, None)
+    if importance is not None:
+        w = w * np.asarray(importance, dtype=np.float64).reshape(n, t)
+    total = w.sum(axis=0)
+    # Normalize to the exact cosine integral π (see module docstring).
+    w = np.where(total > 0, w * (np.pi / np.where(total > 0, total, 1.0)), 0.0)
+    escaped = vis.escaped.reshape(n, t)
+    uv = vis.hit_uv.reshape(n, t, 2)
+    idx, wts = bilinear_taps(uv, rows, cols, vis.periodic)
+    nearest = nearest_texel(uv, rows, cols, vis.periodic)
+    wts[escaped] = 0.0
+    idx[escaped] = 0
+    nearest[escaped] = 0
+    return LookupTable(
+        directions=d,
+        normals=normals.astype(np.float32),
+        weights=w.astype(np.float32),
+        cosines=cos.astype(np.float32),
+        escaped=escaped.copy(),
+        nearest=nearest.astype(np.int32),
+        bilinear_index=idx.astype(np.int32),
+        bilinear_weight=wts.astype(np.float32),
+        local_directions=None if ld is None else ld.astype(np.float32),
+        shape=(rows, cols),
+    )
+
+
+@dataclass(frozen=True)
+class TransportResult:
+    """Radiance toward the viewer, per texel, by path length.
+
+    Attributes
+    ----------
+    direct : (H,W,3) float32
+        Light reflected once (sun and, if given, environment).
+    bounces : tuple of (H,W,3) float32
+        ``bounces[k-1]``: light scattered k times inside the micro geometry
+        before reaching the viewer.
+    light, view : (3,) float64
+    """
+
+    direct: np.ndarray
+    bounces: tuple
+    light: np.ndarray
+    view: np.ndarray
+
+    @property
+    def indirect(self) -> np.ndarray:
+        """(H,W,3) sum of all bounces."""
+        if not self.bounces:
+            return np.zeros_like(self.direct)
+        return np.sum(self.bounces, axis=0).astype(np.float32)
+
+    @property
+    def total(self) -> np.ndarray:
+        """(H,W,3) direct + indirect."""
+        return (self.direct + self.indirect).astype(np.float32)
+
+
+class Transport:
+    """Multi-bounce light transport over one :class:`LookupTable` and micro BRDF.
+
+    Parameters
+    ----------
+    table : LookupTable
+    brdf : MicroBRDF
+        Per-texel micro BRDF (same texel count as the table).
+    """
+
+    def __init__(self, table: LookupTable, brdf: MicroBRDF):
+        if int(np.prod(brdf.shape)) != table.n_texels:
+            raise InputError(
+                f"micro BRDF has {int(np.prod(brdf.shape))} texels but the visibility has {table.n_texels}"
+            )
+        self.table = table
+        self.brdf = brdf.flat()
+        d = table.directions
+        self._gram = (d @ d.T).astype(np.float32)  # G[i,j] = d_i·d_j
+
+    # ------------------------------------------------------------ primitives
+    def _per_texel_dirs(self) -> np.ndarray:
+        """(N,T,3) directions d_j as seen at each texel."""
+        t = self.table
+        if t.local_directions is not None:
+            return t.local_directions
+        return np.broadcast_to(t.directions[:, None, :].astype(np.float32), (t.n_directions, t.n_texels, 3))
+
+    def reflect_toward(self, z: np.ndarray, wo: np.ndarray, *, specular: bool = True) -> np.ndarray:
+        """Σ_j f(p, d_j → ω_o) z_j(p): light arriving along all d_j reflected toward one direction.
+
+        Parameters
+        ----------
+        z : (N,T,3) float
+            Incident radiance times w_j(p) per direction and texel.
+        wo : (3,) float
+            Outgoing direction (the same for all texels).
+        specular : bool
+
+        Returns
+        -------
+        (T,3) float32
+        """
+        t = self.table
+        b = self.brdf
+        n = t.normals
+        wo = np.asarray(wo, dtype=np.float32)
+        ndo = n @ wo  # (T,)
+        above = ndo > 0
+        out = (b.albedo / np.pi) * z.sum(axis=0)
+        if specular and b.has_specular:
+            cosj = t.cosines  # (N,T)
+            dj = self._per_texel_dirs()
+            djwo = dj @ wo  # (N,T)
+            lobe = self._lobe_values(cosj, ndo[None, :], djwo)
+            out = out + b.specular[:, None] * np.einsum("nt,ntc->tc", lobe, z)
+        out[~above] = 0.0
+        return out.astype(np.float32)
+
+    def _lobe_values(self, cos_in, cos_out, in_dot_out):
+        """Lobe values (no ks) for arrays whose last axis runs over the texels."""
+        b = self.brdf
+        return lobe_from_cosines(cos_in, cos_out, in_dot_out, b.exponent, b.blinn)
+
+    def scatter(self, z: np.ndarray) -> np.ndarray:
+        """Y[i, q] = Σ_j f(q, d_j → −d_i) z_j(q): reflect toward every −d_i.
+
+        Parameters
+        ----------
+        z : (N,T,3) float
+            Incident radiance times w_j(q).
+
+        Returns
+        -------
+        (N,T,3) float32
+        """
+        t = self.table
+        b = self.brdf
+        # The Lambert part leaves q the same way toward every −d_i: whoever
+        # looks up Y[i, q] sees q along d_i, so −d_i is above q's actual
+        # surface (no test against the shading normal, which would only
+        # lose energy on a triangulated surface).
+        diffuse = (b.albedo / np.pi) * z.sum(axis=0)  # (T,3)
+        y = np.broadcast_to(diffuse[None], (t.n_directions, t.n_texels, 3)).astype(np.float32)
+        if not b.has_specular:
+            return y
+        n = t.n_directions
+        spec_texels = np.nonzero(b.specular > 0)[0]
+        step = max(1, SCATTER_CHUNK_ELEMENTS // (n * n))
+        dj = self._per_texel_dirs() if t.local_directions is not None else None
+        for s in range(0, len(spec_texels), step):
+            q = spec_texels[s:s + step]
+            ci = t.cosines[:, q].T  # (c,N) n·d_j  (incident)
+            co = -ci  # n·(−d_i)  (outgoing), same texel
+            if dj is None:
+                g = -self._gram[None]  # d_j·(−d_i), the same at every texel
+            else:
+                dq = dj[:, q, :].transpose(1, 0, 2)  # (c,N,3)
+                g = -np.einsum("cix,cjx->cij", dq, dq)
+            # lobe[c, i, j]: incident d_j, outgoing −d_i at texel q[c].
+            lobe = lobe_from_cosines(
+                ci[:, None, :], co[:, :, None], g,
+                b.exponent[q][:, None, None], b.blinn[q][:, None, None],
+            )
+            ys = np.einsum("cij,jcx->cix", lobe, z[:, q, :])  # (c,N,3)
+            y[:, q, :] += (b.specular[q][:, None, None] * ys).transpose(1, 0, 2)
+        return y
+
+    # ----------------------------------------------------------------- paths
+    def run(
+        self,
+        light,
+        view,
+        *,
+        bounces: int = 1,
+        irradiance=(1.0, 1.0, 1.0),
+        light_visibility: Optional[np.ndarray] = None,
+        environment=None,
+        views: Optional[Sequence] = None,
+        progress: Progress = None,
+    ):
+        """Radiance toward ``view`` (or each of ``views``) for a distant light.
+
+        Parameters
+        ----------
+        light : (3,) float
+            Direction toward the light (normalized here).
+        view : (3,) float
+            Direction toward the viewer.
+        bounces : int
+            Scattering events inside the micro geometry before the viewer (0 = direct only).
+        irradiance : (3,) float
+            RGB irradiance of the light on a surface facing it.
+        light_visibility : (H,W) or (T,) float, optional
+            V(q, l) in [0, 1] (shadows); all lit if omitted.
+        environment : (3,) or (N,3) float, optional
+            Radiance arriving along escaped rays (constant, or per direction).
+        views : sequence of (3,) float, optional
+            Several view directions at once (the light transport is shared);
+            ``view`` is then ignored and a list of results is returned.
+        progress : callable, optional
+
+        Returns
+        -------
+        TransportResult, or list of them when ``views`` is given.
+        """
+        t = self.table
+        b = self.brdf
+        if bounces < 0:
+            raise InputError("bounces must be >= 0")
+        l = _unit(light, "light")
+        e = np.broadcast_to(np.asarray(irradiance, dtype=np.float32), (3,))
+        vis_l = np.ones(t.n_texels, np.float32) if light_visibility is None else \
+            np.asarray(light_visibility, dtype=np.float32).reshape(t.n_texels)
+        n = t.normals
+        cos_l = np.clip(n @ l.astype(np.float32), 0.0, None)
+        e_q = (cos_l * vis_l)[:, None] * e[None]  # (T,3) irradiance at each texel
+        dirs = self._per_texel_dirs()
+        # Y_0[i, q]: sun light reflected at q toward −d_i.
+        y = self._reflect_light(l, -dirs, check_outgoing=False) * e_q[None]
+        z_env = None
+        if environment is not None:
+            env = np.asarray(environment, dtype=np.float32)
+            if env.ndim <= 1:
+                env = np.broadcast_to(np.broadcast_to(env, (3,)), (t.n_directions, 3))
+            z_env = np.where(t.escaped[..., None], t.weights[..., None] * env[:, None, :], 0.0).astype(np.float32)
+            y = y + self.scatter(z_env)
+        report(progress, 0.05, "direct light")
+        # Y_k for k = 1 .. bounces-1 (internal bounces: nearest lookups).
+        ys = [y]
+        for k in range(1, bounces):
+            zk = t.weights[..., None] * t.lookup_nearest(ys[-1])
+            ys.append(self.scatter(zk))
+            report(progress, 0.05 + 0.8 * k / max(1, bounces), f"bounce {k + 1}/{bounces}")
+        # Primary lookups for the final gathers toward the viewer.
+        zb = [t.weights[..., None] * t.lookup_bilinear(yk) for yk in ys[:bounces]]
+        view_list = [view] if views is None else list(views)
+        results = []
+        for v in view_list:
+            vv = _unit(v, "view")
+            direct = self._reflect_light(l, vv[None, None, :])[0] * e_q
+            if z_env is not None:
+                direct = direct + self.reflect_toward(z_env, vv)
+            bl = tuple(self.reflect_toward(z, vv).reshape(t.shape + (3,)) for z in zb)
+            results.append(TransportResult(
+                direct=direct.reshape(t.shape + (3,)).astype(np.float32),
+                bounces=bl, light=l, view=vv,
+            ))
+        report(progress, 1.0, "transport done")
+        return results[0] if views is None else results
+
+    def _reflect_light(self, l: np.ndarray, wo: np.ndarray, check_outgoing: bool = True) -> np.ndarray:
+        """f(q, l → ω_o) for outgoing directions wo (K,T,3) or (1,1,3) → (K,T,3) float32."""
+        t = self.table
+        b = self.brdf
+        n = t.normals.astype(np.float32)
+        wo = np.asarray(wo, dtype=np.float32)
+        k = wo.shape[0]
+        wo = np.broadcast_to(wo, (k, t.n_texels, 3))
+        ndl = n @ l.astype(np.float32)  # (T,)
+        ndo = np.einsum("ktc,tc->kt", wo, n)
+        # As in scatter(): no outgoing test for light sent to other surface points.
+        above = (ndl[None] > 0) & ((ndo > 0) | (not check_outgoing))
+        out = np.where(above[..., None], (b.albedo / np.pi)[None], 0.0).astype(np.float32)
+        if b.has_specular:
+            ldo = wo @ l.astype(np.float32)  # (K,T)
+            lobe = self._lobe_values(np.broadcast_to(ndl[None], ndo.shape), ndo, ldo)
+            out = out + (b.specular[None] * lobe)[..., None]
+        return out
+
+
+def _unit(v, what: str) -> np.ndarray:
+    a = np.asarray(v, dtype=np.float64).reshape(-1)
+    if a.shape != (3,) or not np.all(np.isfinite(a)) or np.linalg.norm(a) < 1e-12:
+        raise InputError(f"{what} direction must be three finite numbers, not all zero")
+    return a / np.linalg.norm(a)
