@@ -103,7 +103,7 @@ class BundleWriter:
         doc["format"] = FORMAT
         doc["schema"] = SCHEMA
         doc["files"] = self.files
-        with open(self.tmp / MANIFEST, "w", encoding="utf-8") as f:
+        with (self.tmp / MANIFEST).open("w", encoding="utf-8") as f:
             json.dump(_jsonable(doc), f, indent=2, sort_keys=True)
             f.write("\n")
         old = None

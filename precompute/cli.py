@@ -282,7 +282,9 @@ def _raise_cancel(signum, frame):
 def main(argv=None) -> int:
     """Run the CLI; returns the exit status."""
     args = build_parser().parse_args(argv)
-    old = signal.signal(signal.SIGTERM, _raise_cancel)
+    # SIGTERM (and CTRL_BREAK on Windows, which the add-on sends) cancel the job.
+    cancel_signals = [signal.SIGTERM] + ([signal.SIGBREAK] if hasattr(signal, "SIGBREAK") else [])
+    old = {s: signal.signal(s, _raise_cancel) for s in cancel_signals}
     try:
         return COMMANDS[args.command](args)
     except CancelledError:
@@ -295,4 +297,5 @@ def main(argv=None) -> int:
         print(f"error: {e}", file=sys.stderr)
         return EXIT_USER_ERROR
     finally:
-        signal.signal(signal.SIGTERM, old)
+        for s, handler in old.items():
+            signal.signal(s, handler)

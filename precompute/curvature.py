@@ -94,6 +94,7 @@ def importance_weights(vis, kappa, direction_set=None) -> tuple[np.ndarray, floa
     -------
     weights : (N,H,W) float64
         Fan area after bending / fan area before; exactly 1 for κ = 0.
+        Fans that fold over entirely get weight 0.
     folded : float
         Fraction of (texel, triangle) pairs whose triangle flipped — where
         the small-curvature assumption (no visibility change) breaks.
@@ -107,12 +108,14 @@ def importance_weights(vis, kappa, direction_set=None) -> tuple[np.ndarray, floa
     rows, cols = vis.shape
     moved = bent_directions(vis, kappa).reshape(n, rows * cols, 3).transpose(1, 0, 2)  # (T,N,3)
     base = dset.fan_areas()
-    after = dset.fan_areas(moved)  # (T,N)
-    w = after / base[None]
     f = np.asarray(dset.faces)
     a, b, c = moved[:, f[:, 0]], moved[:, f[:, 1]], moved[:, f[:, 2]]
     orient = np.einsum("tfc,tfc->tf", np.cross(b - a, c - a), a + b + c)
     folded = float((orient <= 0).mean())
+    # A folded triangle (a visibility change the model does not represent)
+    # subtracts area; a fan cannot have less than none.
+    after = np.maximum(dset.fan_areas(moved), 0.0)  # (T,N)
+    w = after / base[None]
     return w.T.reshape(n, rows, cols), folded
 
 

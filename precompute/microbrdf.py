@@ -148,12 +148,22 @@ def lobe_from_cosines(cos_in, cos_out, in_dot_out, exponent, blinn) -> np.ndarra
     Written with cosines only, so the N×N direction pairs of a texel need
     no 3-vectors.
     """
-    c_ph = 2.0 * cos_in * cos_out - in_dot_out
-    c_bl = (cos_in + cos_out) / np.sqrt(np.maximum(2.0 + 2.0 * in_dot_out, 1e-12))
-    c = np.where(blinn, c_bl, c_ph)
-    norm = np.where(blinn, (exponent + 8.0) / (8.0 * np.pi), (exponent + 2.0) / (2.0 * np.pi))
-    val = norm * np.power(np.clip(c, 0.0, 1.0), exponent)
-    return np.where((cos_in > 0) & (cos_out > 0), val, 0.0).astype(np.float32)
+    blinn = np.asarray(blinn, dtype=bool)
+    exponent = np.asarray(exponent, dtype=np.float32)
+    cos_in = np.asarray(cos_in, dtype=np.float32)
+    cos_out = np.asarray(cos_out, dtype=np.float32)
+    in_dot_out = np.asarray(in_dot_out, dtype=np.float32)
+    # Most tiles use one lobe kind: compute only that one.
+    if not blinn.any():
+        c = 2.0 * cos_in * cos_out - in_dot_out
+    else:
+        c_bl = (cos_in + cos_out) / np.sqrt(np.maximum(2.0 + 2.0 * in_dot_out, np.float32(1e-12)))
+        c = c_bl if blinn.all() else np.where(blinn, c_bl, 2.0 * cos_in * cos_out - in_dot_out)
+    norm = np.where(blinn, (exponent + 8.0) / (8.0 * np.pi), (exponent + 2.0) / (2.0 * np.pi)).astype(np.float32)
+    valid = (cos_in > 0) & (cos_out > 0) & (c > 0)
+    # exp(n log c) is about twice as fast as pow; masked below where c <= 0.
+    val = norm * np.exp(exponent * np.log(np.clip(c, np.float32(1e-30), np.float32(1.0))))
+    return np.where(valid, val, np.float32(0.0)).astype(np.float32, copy=False)
 
 
 def evaluate(brdf: MicroBRDF, normals, wi, wo, *, specular: bool = True,

@@ -312,20 +312,24 @@ class Agreement:
     disagreement : float
         Fraction of (texel, light) pairs where (b) says lit and (a) < 0.5, or
         the reverse.
-    texels_mostly_agreeing : float
-        Fraction of texels whose disagreement rate is below 10 %.
+    texels_agreeing_mean : float
+        Per light, the fraction of texels on which both agree; mean over the lights.
+    texels_agreeing_min : float
+        The same for the light where they agree least.
     lights : int
         Test light directions used.
     """
 
     disagreement: float
-    texels_mostly_agreeing: float
+    texels_agreeing_mean: float
+    texels_agreeing_min: float
     lights: int
 
     def as_dict(self) -> dict:
         return {
             "disagreement": self.disagreement,
-            "texels_mostly_agreeing": self.texels_mostly_agreeing,
+            "texels_agreeing_mean": self.texels_agreeing_mean,
+            "texels_agreeing_min": self.texels_agreeing_min,
             "lights": self.lights,
         }
 
@@ -338,8 +342,8 @@ def agreement(vis, ell: ShadowEllipses, lights: Optional[np.ndarray] = None, dir
     vis : HeightfieldVisibility
     ell : ShadowEllipses
     lights : (L,3) float, optional
-        Test light directions; default a Hammersley hemisphere set of 256
-        (not the set the ellipses were fitted on).
+        Test light directions; default a Hammersley hemisphere set of 256,
+        above 5° elevation (not the set the ellipses were fitted on).
 
     Returns
     -------
@@ -349,13 +353,14 @@ def agreement(vis, ell: ShadowEllipses, lights: Optional[np.ndarray] = None, dir
 
     if lights is None:
         lights = dirmod.hemisphere(256, method="hammersley").vectors
+        lights = lights[lights[:, 2] > np.sin(np.radians(5.0))]
     lights = np.asarray(lights, dtype=np.float64)
     a = interpolated_many(vis, lights, direction_set) >= 0.5
     b = np.stack([ell.test(l) for l in lights])
-    diff = a != b
-    per_texel = diff.mean(axis=0)
+    same = (a == b).reshape(len(lights), -1).mean(axis=1)
     return Agreement(
-        disagreement=float(diff.mean()),
-        texels_mostly_agreeing=float((per_texel < 0.1).mean()),
+        disagreement=float(1.0 - same.mean()),
+        texels_agreeing_mean=float(same.mean()),
+        texels_agreeing_min=float(same.min()),
         lights=len(lights),
     )

@@ -39,8 +39,17 @@ from .microbrdf import MicroBRDF, lobe_from_cosines
 from .progress import Progress, report
 from .texels import bilinear_taps, nearest_texel
 
-#: Texels per chunk in the N×N specular scattering step (bounds its memory).
-SCATTER_CHUNK_ELEMENTS = 1 << 22
+#: Direction pairs per chunk in the N×N specular scattering step (small
+#: enough that its element-wise passes stay in cache).
+SCATTER_CHUNK_ELEMENTS = 1 << 20
+
+#: The specular lobe of every texel for every pair of sample directions does
+#: not depend on the light, so it is kept (as float16) for later lights and
+#: bounces when it fits in this many bytes.
+LOBE_CACHE_BYTES = 640 * 2**20
+
+#: View directions whose per-texel lobes are kept (one (N,T) array each).
+VIEW_CACHE_SIZE = 64
 
 
 @dataclass
@@ -211,7 +220,7 @@ class Transport:
         Per-texel micro BRDF (same texel count as the table).
     """
 
-    def __init__(self, table: LookupTable, brdf: MicroBRDF):
+    def __init__(self, table: LookupTable, brdf: MicroBRDF, *, cache_bytes: int = LOBE_CACHE_BYTES):
         if int(np.prod(brdf.shape)) != table.n_texels:
             raise InputError(
                 f"micro BRDF has {int(np.prod(brdf.shape))} texels but the visibility has {table.n_texels}"
@@ -220,6 +229,11 @@ class Transport:
         self.brdf = brdf.flat()
         d = table.directions
         self._gram = (d @ d.T).astype(np.float32)  # G[i,j] = d_i·d_j
+        self._spec_texels = np.nonzero(self.brdf.specular > 0)[0]
+        n = table.n_directions
+        self._lobe_cache = None
+        self._cache_ok = len(self._spec_texels) * n * n * 2 <= cache_bytes
+        self._view_cache: dict = {}
 
     # ------------------------------------------------------------ primitives
     def _per_texel_dirs(self) -> np.ndarray:
@@ -252,13 +266,23 @@ class Transport:
         above = ndo > 0
         out = (b.albedo / np.pi) * z.sum(axis=0)
         if specular and b.has_specular:
-            cosj = t.cosines  # (N,T)
-            dj = self._per_texel_dirs()
-            djwo = dj @ wo  # (N,T)
-            lobe = self._lobe_values(cosj, ndo[None, :], djwo)
+            lobe = self._view_lobe(wo, ndo)
             out = out + b.specular[:, None] * np.einsum("nt,ntc->tc", lobe, z)
         out[~above] = 0.0
         return out.astype(np.float32)
+
+    def _view_lobe(self, wo: np.ndarray, ndo: np.ndarray) -> np.ndarray:
+        """(N,T) lobe values for incident d_j and one outgoing direction (cached per view)."""
+        key = tuple(np.round(wo.astype(np.float64), 9))
+        lobe = self._view_cache.get(key)
+        if lobe is None:
+            t = self.table
+            djwo = self._per_texel_dirs() @ wo  # (N,T)
+            lobe = self._lobe_values(t.cosines, ndo[None, :], djwo)
+            if len(self._view_cache) >= VIEW_CACHE_SIZE:
+                self._view_cache.pop(next(iter(self._view_cache)))
+            self._view_cache[key] = lobe
+        return lobe
 
     def _lobe_values(self, cos_in, cos_out, in_dot_out):
         """Lobe values (no ks) for arrays whose last axis runs over the texels."""
@@ -288,26 +312,40 @@ class Transport:
         if not b.has_specular:
             return y
         n = t.n_directions
-        spec_texels = np.nonzero(b.specular > 0)[0]
+        spec_texels = self._spec_texels
         step = max(1, SCATTER_CHUNK_ELEMENTS // (n * n))
-        dj = self._per_texel_dirs() if t.local_directions is not None else None
+        if self._cache_ok and self._lobe_cache is None:
+            self._lobe_cache = np.empty((len(spec_texels), n, n), dtype=np.float16)
+            self._cached_upto = 0
         for s in range(0, len(spec_texels), step):
             q = spec_texels[s:s + step]
-            ci = t.cosines[:, q].T  # (c,N) n·d_j  (incident)
-            co = -ci  # n·(−d_i)  (outgoing), same texel
-            if dj is None:
-                g = -self._gram[None]  # d_j·(−d_i), the same at every texel
-            else:
-                dq = dj[:, q, :].transpose(1, 0, 2)  # (c,N,3)
-                g = -np.einsum("cix,cjx->cij", dq, dq)
-            # lobe[c, i, j]: incident d_j, outgoing −d_i at texel q[c].
-            lobe = lobe_from_cosines(
-                ci[:, None, :], co[:, :, None], g,
-                b.exponent[q][:, None, None], b.blinn[q][:, None, None],
-            )
-            ys = np.einsum("cij,jcx->cix", lobe, z[:, q, :])  # (c,N,3)
+            lobe = self._scatter_lobe(s, q)  # lobe[c, i, j]: incident d_j, outgoing −d_i
+            ys = np.matmul(lobe, z[:, q, :].transpose(1, 0, 2))  # (c,N,3)
             y[:, q, :] += (b.specular[q][:, None, None] * ys).transpose(1, 0, 2)
         return y
+
+    def _scatter_lobe(self, start: int, q: np.ndarray) -> np.ndarray:
+        """(c,N,N) float32 lobe of texels ``q`` (positions start… in the specular list) for all pairs."""
+        cache = self._lobe_cache
+        if cache is not None and start + len(q) <= self._cached_upto:
+            return cache[start:start + len(q)].astype(np.float32)
+        t = self.table
+        b = self.brdf
+        ci = t.cosines[:, q].T  # (c,N) n·d_j  (incident)
+        co = -ci  # n·(−d_i)  (outgoing), same texel
+        if t.local_directions is None:
+            g = -self._gram[None]  # d_j·(−d_i), the same at every texel
+        else:
+            dq = t.local_directions[:, q, :].transpose(1, 0, 2)  # (c,N,3)
+            g = -np.einsum("cix,cjx->cij", dq, dq)
+        lobe = lobe_from_cosines(
+            ci[:, None, :], co[:, :, None], g,
+            b.exponent[q][:, None, None], b.blinn[q][:, None, None],
+        )
+        if cache is not None and start == self._cached_upto:
+            cache[start:start + len(q)] = lobe
+            self._cached_upto = start + len(q)
+        return lobe
 
     # ----------------------------------------------------------------- paths
     def run(
