@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import signal
 import sys
 import time
@@ -230,6 +231,8 @@ def cmd_brdf(args) -> int:
         raise InputError("--lights and --views must be at least 1")
     if args.bounces < 0:
         raise InputError("--bounces must be >= 0")
+    if not all(math.isfinite(x) for x in (*args.albedo, args.ks, args.exponent)):
+        raise InputError("--albedo, --ks and --exponent must be finite numbers")
     materials = [(tuple(args.albedo), args.ks, args.exponent, args.lobe)]
     job = _image_job(args, ("visibility", "shadow_ellipses", "brdf"), materials,
                      {"brdf_lights": args.lights, "brdf_views": args.views, "bounces": args.bounces})
@@ -294,7 +297,9 @@ def main(argv=None) -> int:
         print("cancelled; nothing written", file=sys.stderr)
         return EXIT_CANCELLED
     except LoomlightError as e:
-        print(f"error: {e}", file=sys.stderr)
+        # One line, whatever the message holds (OpenImageIO errors span several).
+        line = "; ".join(part.strip() for part in str(e).splitlines() if part.strip())
+        print(f"error: {line}", file=sys.stderr)
         return EXIT_USER_ERROR
     finally:
         for s, handler in old.items():

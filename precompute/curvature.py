@@ -109,6 +109,8 @@ def importance_weights(vis, kappa, direction_set=None) -> tuple[np.ndarray, floa
     moved = bent_directions(vis, kappa).reshape(n, rows * cols, 3).transpose(1, 0, 2)  # (T,N,3)
     base = dset.fan_areas()
     f = np.asarray(dset.faces)
+    # Hemisphere sets list horizon triangles with a repeated (folded) index; skip those.
+    f = f[(f[:, 0] != f[:, 1]) & (f[:, 1] != f[:, 2]) & (f[:, 0] != f[:, 2])]
     a, b, c = moved[:, f[:, 0]], moved[:, f[:, 1]], moved[:, f[:, 2]]
     orient = np.einsum("tfc,tfc->tf", np.cross(b - a, c - a), a + b + c)
     folded = float((orient <= 0).mean())

@@ -152,6 +152,11 @@ class DirectionSet:
     def __hash__(self) -> int:
         return hash((self.domain, self.method, self.vectors.tobytes(), self._tri_faces.tobytes()))
 
+    def __reduce__(self):
+        # Rebuild through __init__ so arrays come back read-only; the lookup grid is rebuilt lazily.
+        fields = (self.vectors, self.domain, self.method, self.faces, self._tri_vectors, self._tri_faces, self._fold)
+        return (DirectionSet, fields)
+
     # ---- lookup ----------------------------------------------------------
 
     def lookup(self, query: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

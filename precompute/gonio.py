@@ -10,7 +10,9 @@ where the sum runs over the T texels, ⟨n_p, v⟩/n_p,z is the projected area
 of a texel's surface element seen from v relative to its footprint, and the
 masking m(p, v) comes from the same shadow structure as the shadows, with
 the view direction in place of the light (no geometry needed, as the thesis
-notes). L(p, v) is the transport of :mod:`transport` with or without the
+notes). Approximate shadowing and masking are rescaled per direction so the
+lit and the seen surface project exactly onto the footprint (see
+:func:`_consistent`), which keeps the BRDF energy conserving. L(p, v) is the transport of :mod:`transport` with or without the
 scattering term. A flat Lambertian tile gives exactly albedo/π. The BRDF is
 in 1/sr without the cosine of the light direction.
 """
@@ -69,6 +71,35 @@ def _visibility_factor(vis, directions, mode, ell, dset, scene):
     return np.stack([shadows.ray_traced(vis, d, scene) for d in directions]).reshape(len(directions), -1)
 
 
+def _consistent(factor: np.ndarray, normals: np.ndarray, dirs: np.ndarray) -> np.ndarray:
+    """Scale approximate visibility so the lit (or seen) projected area is exact.
+
+    For a heightfield, the surface a distant light reaches (or an
+    orthographic viewer sees) projects exactly onto the tile's footprint:
+    Σ_p V(p, d) ⟨n_p, d⟩⁺ / n_p,z = T d_z. Interpolated or ellipse shadows
+    only approximate V; rescaling each direction's factors to meet this
+    identity keeps the simulated BRDF energy-conserving (no more light
+    leaves than arrives), most visibly at grazing angles. Exact (ray
+    traced) visibility already meets it up to discretization.
+
+    Parameters
+    ----------
+    factor : (K,T) float
+        Visibility of each texel toward each of K directions.
+    normals : (T,3) float
+    dirs : (K,3) float
+
+    Returns
+    -------
+    (K,T) float32
+    """
+    proj = np.clip(dirs @ normals.T, 0.0, None) / normals[:, 2][None]  # (K,T)
+    got = (factor * proj).sum(axis=1)
+    want = normals.shape[0] * dirs[:, 2]
+    scale = np.where(got > 0, want / np.maximum(got, 1e-30), 1.0)
+    return (factor * scale[:, None]).astype(np.float32)
+
+
 def heightfield_brdf(
     vis,
     brdf,
@@ -120,10 +151,10 @@ def heightfield_brdf(
     tr = Transport(table, brdf)
     n = table.normals.astype(np.float64)
     # Masking × projected area per texel and view, normalized by T·v_z.
-    mask = _visibility_factor(vis, v, shadowing, ell, dset, scene)  # (V,T)
+    mask = _consistent(_visibility_factor(vis, v, shadowing, ell, dset, scene), n, v)  # (V,T)
     proj = np.clip(v @ n.T, 0.0, None) / n[:, 2][None]  # (V,T)
     weight = mask * proj / (table.n_texels * v[:, 2:3])  # (V,T)
-    shade = _visibility_factor(vis, l, shadowing, ell, dset, scene)  # (L,T)
+    shade = _consistent(_visibility_factor(vis, l, shadowing, ell, dset, scene), n, l)  # (L,T)
     values = np.zeros((len(l), len(v), 3), np.float32)
     direct = np.zeros_like(values)
     for i, li in enumerate(l):

@@ -24,6 +24,11 @@ def _oiio():
     return oiio
 
 
+def _one_line(message: str) -> str:
+    """OpenImageIO error text (often several lines) as one line for an InputError."""
+    return "; ".join(line.strip() for line in str(message).splitlines() if line.strip())
+
+
 def write_image(
     path: str,
     array: np.ndarray,
@@ -73,12 +78,12 @@ def write_image(
         spec.attribute(k, v)
     out = oiio.ImageOutput.create(path)
     if out is None:
-        raise InputError(f"cannot write {path}: {oiio.geterror()}")
+        raise InputError(f"cannot write {path}: {_one_line(oiio.geterror())}")
     try:
         if not out.open(path, spec):
-            raise InputError(f"cannot write {path}: {out.geterror()}")
+            raise InputError(f"cannot write {path}: {_one_line(out.geterror())}")
         if not out.write_image(data):
-            raise InputError(f"cannot write {path}: {out.geterror()}")
+            raise InputError(f"cannot write {path}: {_one_line(out.geterror())}")
     finally:
         out.close()
 
@@ -102,14 +107,14 @@ def read_image(path: str, *, normalize_integers: bool = True) -> np.ndarray:
         raise InputError(f"{path}: no such file")
     inp = oiio.ImageInput.open(path)
     if inp is None:
-        raise InputError(f"{path}: cannot read image ({oiio.geterror().strip() or 'unknown format'})")
+        raise InputError(f"{path}: cannot read image ({_one_line(oiio.geterror()) or 'unknown format'})")
     try:
         spec = inp.spec()
         if spec.width <= 0 or spec.height <= 0:
             raise InputError(f"{path}: empty image")
         data = inp.read_image(0, 0, 0, spec.nchannels, "float")
         if data is None:
-            raise InputError(f"{path}: cannot read image ({inp.geterror().strip()})")
+            raise InputError(f"{path}: cannot read image ({_one_line(inp.geterror())})")
     finally:
         inp.close()
     a = np.asarray(data, dtype=np.float32).reshape(spec.height, spec.width, spec.nchannels)
@@ -121,7 +126,7 @@ def image_info(path: str) -> dict:
     oiio = _oiio()
     inp = oiio.ImageInput.open(path)
     if inp is None:
-        raise InputError(f"{path}: cannot read image ({oiio.geterror().strip()})")
+        raise InputError(f"{path}: cannot read image ({_one_line(oiio.geterror())})")
     try:
         s = inp.spec()
         return {

@@ -136,6 +136,17 @@ def _resample(height: np.ndarray, ids: np.ndarray, size: int):
     return height[np.ix_(ri, ci)], ids[np.ix_(ri, ci)]
 
 
+def _table_directions(n: int) -> np.ndarray:
+    """(n,3) Fibonacci hemisphere directions of a BRDF table axis, n >= 1.
+
+    The table needs only the vectors, not a triangulated set (which needs
+    n >= 3), so 1 or 2 lights/views are allowed as the settings promise.
+    """
+    if n >= 3:
+        return dirmod.hemisphere(n, "fibonacci").vectors
+    return dirmod._fibonacci(n, True)
+
+
 def _lights(settings) -> np.ndarray:
     l = np.asarray(settings.lights, dtype=np.float64).reshape(-1, 3)
     return l / np.linalg.norm(l, axis=1, keepdims=True)
@@ -174,6 +185,15 @@ def run_job(job: BakeJob, out, *, force: bool = False, progress: Progress = None
     brdf = microbrdf.from_materials(job.material_ids, job.materials)
     est = check_memory(job, max_memory)
     timings: dict[str, float] = {}
+    # Built before any progress is reported: a count the domain cannot take
+    # (a sphere needs 4) is an input error, not a failure of a started bake.
+    t0 = time.perf_counter()
+    dset = dirmod.make(int(s.directions), s.direction_domain, s.direction_method)
+    timings["directions"] = time.perf_counter() - t0
+    n_up = int(np.count_nonzero(dset.vectors[:, 2] > 0))
+    if "shadow_ellipses" in job.products and n_up < 3:
+        raise InputError(f"shadow ellipses need at least 3 directions above the base plane; "
+                         f"{len(dset)} {dset.domain} directions have {n_up}")
     stats: dict = {}
     wanted = set(job.products)
     # Progress shares of the stages (rough cost).
@@ -190,9 +210,6 @@ def run_job(job: BakeJob, out, *, force: bool = False, progress: Progress = None
         return scaled(progress, *spans[name])
 
     report(progress, 0.0, "starting")
-    t0 = time.perf_counter()
-    dset = dirmod.make(int(s.directions), s.direction_domain, s.direction_method)
-    timings["directions"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
     scene = visibility.heightfield_scene(h, e, job.periodic)
@@ -237,8 +254,8 @@ def run_job(job: BakeJob, out, *, force: bool = False, progress: Progress = None
         hb, ib = _resample(h, np.asarray(job.material_ids), BRDF_MAX_RESOLUTION)
         vis_b = vis if hb.shape == h.shape else visibility.heightfield(hb, e, dset, job.periodic, threads=threads)
         brdf_b = microbrdf.from_materials(ib, job.materials)
-        lights = dirmod.hemisphere(int(s.brdf_lights), "fibonacci").vectors
-        views = dirmod.hemisphere(int(s.brdf_views), "fibonacci").vectors
+        lights = _table_directions(int(s.brdf_lights))
+        views = _table_directions(int(s.brdf_views))
         table_brdf = gonio.heightfield_brdf(vis_b, brdf_b, lights, views, bounces=int(s.bounces),
                                             progress=stage("brdf"))
         timings["brdf"] = time.perf_counter() - t0

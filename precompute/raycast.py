@@ -254,83 +254,74 @@ class TileScene:
         face = np.full(n, -1, dtype=np.int64)
         bary = np.zeros((n, 2))
         reent = np.zeros(n, dtype=np.int32)
-        cur = o.copy()
-        travelled = np.zeros(n)
-        active = np.arange(n)
         zlo, zhi = self.z_range
         with np.errstate(divide="ignore", invalid="ignore"):
             inv = 1.0 / d
+        # Per-ray distance to each face of the block/slab is linear in the
+        # origin; the first leg uses the full arrays without index copies.
+        active = None
+        p, dd, iv = o, d, inv
+        travelled = np.zeros(n)
+        width = self.replicas * self.period if self.periodic else None
+        hi3 = np.array([self.box_hi[0], self.box_hi[1], zhi])
+        lo3 = np.array([self.box_lo[0], self.box_lo[1], zlo])
         for leg in range(max_reentries + 1):
-            if len(active) == 0:
+            m = len(p)
+            if m == 0:
                 break
-            p = cur[active]
-            dd = d[active]
-            iv = inv[active]
-            # Distance to leave the x/y block and the z slab along the ray.
-            t_side = np.full(len(active), np.inf)
-            for ax in (0, 1):
-                lo_t = (self.box_lo[ax] - p[:, ax]) * iv[:, ax]
-                hi_t = (self.box_hi[ax] - p[:, ax]) * iv[:, ax]
-                t_ax = np.where(dd[:, ax] > 0, hi_t, np.where(dd[:, ax] < 0, lo_t, np.inf))
-                t_side = np.minimum(t_side, t_ax)
-            t_side = np.maximum(t_side, 0.0)
-            t_z = np.where(
-                dd[:, 2] > 0, (zhi - p[:, 2]) * iv[:, 2],
-                np.where(dd[:, 2] < 0, (zlo - p[:, 2]) * iv[:, 2], np.inf),
-            )
-            t_z = np.maximum(t_z, 0.0)
+            # Distance to leave the x/y block and the z slab, all axes at once.
+            with np.errstate(invalid="ignore"):
+                tb = (np.where(dd > 0, hi3, lo3) - p) * iv
+            tb[dd == 0] = np.inf
+            np.maximum(tb, 0.0, out=tb)
+            t_side = np.minimum(tb[:, 0], tb[:, 1])
+            t_z = tb[:, 2]
             t_end = np.minimum(t_side, t_z)
             res = self._scene.run(
                 p.astype(np.float32), dd.astype(np.float32),
                 dists=np.minimum(t_end, 3.0e38).astype(np.float32), output=1,
             )
-            prim = res["primID"].astype(np.int64)
+            prim = res["primID"]
             got = prim >= 0
-            if np.any(got):
-                idx = active[got]
-                pr = prim[got]
-                # Copies share the base triangle's coordinates, which lie in the base period.
-                base = pr % self.n_faces
-                u = res["u"][got].astype(np.float64)
-                v = res["v"][got].astype(np.float64)
-                tri = self.vertices[self.faces[base]]  # (h,3,3)
-                pt = (1 - u - v)[:, None] * tri[:, 0] + u[:, None] * tri[:, 1] + v[:, None] * tri[:, 2]
-                hit[idx] = True
-                dist[idx] = travelled[idx] + res["tfar"][got].astype(np.float64)
-                face[idx] = base
-                bary[idx, 0] = u
-                bary[idx, 1] = v
-                pos[idx] = pt
+            idx = np.arange(n) if active is None else active
+            if got.any():
+                gi = idx[got]
+                tl = res["tfar"][got].astype(np.float64)
+                hit[gi] = True
+                dist[gi] = travelled[gi] + tl
+                # Copies share the base triangle's coordinates, so the base face index suffices.
+                face[gi] = prim[got] % self.n_faces
+                bary[gi, 0] = res["u"][got]
+                bary[gi, 1] = res["v"][got]
+                pos[gi] = p[got] + tl[:, None] * dd[got]
             miss = ~got
-            escaped_z = miss & (t_z <= t_side)
-            if np.any(escaped_z):
-                idx = active[escaped_z]
-                dist[idx] = travelled[idx] + t_z[escaped_z]
+            esc = miss & (t_z <= t_side)
+            if esc.any():
+                ei = idx[esc]
+                dist[ei] = travelled[ei] + t_z[esc]
             wrap = miss & (t_z > t_side)
             if not self.periodic:
                 # An isolated tile: leaving the box is escaping it.
-                if np.any(wrap):
-                    idx = active[wrap]
-                    dist[idx] = travelled[idx] + t_side[wrap]
+                if wrap.any():
+                    wi = idx[wrap]
+                    dist[wi] = travelled[wi] + t_side[wrap]
                 break
-            if not np.any(wrap) or leg == max_reentries:
+            if not wrap.any() or leg == max_reentries:
                 break
-            idx = active[wrap]
             tw = t_side[wrap]
             q = p[wrap] + tw[:, None] * dd[wrap]
-            width = self.replicas * self.period
+            dw = dd[wrap]
             tol = 1e-9 * float(width.max())
             for ax in (0, 1):
-                right = (dd[wrap, ax] > 0) & (q[:, ax] >= self.box_hi[ax] - tol)
-                left = (dd[wrap, ax] < 0) & (q[:, ax] <= self.box_lo[ax] + tol)
+                right = (dw[:, ax] > 0) & (q[:, ax] >= self.box_hi[ax] - tol)
+                left = (dw[:, ax] < 0) & (q[:, ax] <= self.box_lo[ax] + tol)
                 q[right, ax] -= width[ax]
                 q[left, ax] += width[ax]
-            cur[idx] = q
-            travelled[idx] += tw
-            reent[idx] += 1
-            active = idx
-        if self.periodic:
-            ok = hit
-            xy = pos[ok, :2]
-            pos[ok, :2] = self.origin + np.mod(xy - self.origin, self.period)
+            active = idx[wrap]
+            travelled[active] += tw
+            reent[active] += 1
+            p, dd, iv = q, dw, iv[wrap]
+        if self.periodic and hit.any():
+            xy = pos[hit, :2]
+            pos[hit, :2] = self.origin + np.mod(xy - self.origin, self.period)
         return hit, dist, pos, face, bary, reent

@@ -117,13 +117,35 @@ def ellipse_inside(center, axis, radii, points) -> np.ndarray:
     return 1.0 - (lx / r1) ** 2 - (ly / r2) ** 2 >= 0.0
 
 
-def _direction_set(vis):
+def shadow_directions(vis):
+    """The upper-hemisphere directions of ``vis`` and their triangulation.
+
+    Shadow and masking lookups interpolate only between directions above the
+    base plane, with the triangulation mirrored at the horizon: for a
+    periodic heightfield every direction below the base plane is blocked, so
+    they carry no information, and interpolating across the horizon toward
+    them would darken grazing lights even on a flat tile.
+
+    Returns
+    -------
+    up : (K,) int
+        Indices of the upper directions in ``vis.directions``.
+    dset : DirectionSet
+        Hemisphere triangulation of those K directions (cached on ``vis``).
+    """
     from . import directions as dirmod
 
-    dset = getattr(vis, "direction_set", None)
-    if dset is None or len(dset) != len(vis.directions):
-        dset = dirmod.from_vectors(vis.directions, domain="sphere" if np.any(vis.directions[:, 2] < 0) else "hemisphere")
-    return dset
+    cached = vis.__dict__.get("_shadow_set")
+    if cached is not None:
+        return cached
+    up = upper_directions(vis)
+    if len(up) < 3:
+        raise InputError("shadows need at least 3 directions above the base plane")
+    dset = vis.direction_set
+    if dset is None or dset.domain != "hemisphere" or len(dset) != len(up):
+        dset = dirmod.from_vectors(vis.directions[up], domain="hemisphere")
+    object.__setattr__(vis, "_shadow_set", (up, dset))  # frozen dataclass: a cache, not state
+    return up, dset
 
 
 def interpolated(vis, light, direction_set=None) -> np.ndarray:
@@ -145,14 +167,19 @@ def interpolated(vis, light, direction_set=None) -> np.ndarray:
 
 
 def interpolated_many(vis, lights, direction_set=None) -> np.ndarray:
-    """(a) for several lights: (L,3) → (L,H,W) float32."""
-    dset = direction_set or _direction_set(vis)
+    """(a) for several lights: (L,3) → (L,H,W) float32.
+
+    ``direction_set`` is accepted for compatibility and ignored: lookups use
+    :func:`shadow_directions`.
+    """
+    up, dset = shadow_directions(vis)
     l = np.asarray(lights, dtype=np.float64)
     l = l / np.linalg.norm(l, axis=1, keepdims=True)
-    idx, w = dset.lookup(l)  # (L,3)
+    idx, w = dset.lookup(l)  # (L,3) into the upper directions
     # A ray toward the light that escaped means the texel is lit.
-    out = np.einsum("lk,lkhw->lhw", w, vis.escaped[idx].astype(np.float32))
-    # A hemisphere set mirrors queries below the horizon; such lights are blocked.
+    esc = vis.escaped[up]
+    out = np.einsum("lk,lkhw->lhw", w, esc[idx].astype(np.float32))
+    # Lights at or below the base plane are blocked by the periodic tile.
     out[l[:, 2] <= 0] = 0.0
     return out.astype(np.float32)
 
@@ -315,7 +342,9 @@ class Agreement:
     texels_agreeing_mean : float
         Per light, the fraction of texels on which both agree; mean over the lights.
     texels_agreeing_min : float
-        The same for the light where they agree least.
+        The same for the light where they agree least (a grazing one).
+    lights_mostly_agreeing : float
+        Fraction of the lights for which both agree on at least 80 % of the texels.
     lights : int
         Test light directions used.
     """
@@ -323,6 +352,7 @@ class Agreement:
     disagreement: float
     texels_agreeing_mean: float
     texels_agreeing_min: float
+    lights_mostly_agreeing: float
     lights: int
 
     def as_dict(self) -> dict:
@@ -330,6 +360,7 @@ class Agreement:
             "disagreement": self.disagreement,
             "texels_agreeing_mean": self.texels_agreeing_mean,
             "texels_agreeing_min": self.texels_agreeing_min,
+            "lights_mostly_agreeing": self.lights_mostly_agreeing,
             "lights": self.lights,
         }
 
@@ -362,5 +393,6 @@ def agreement(vis, ell: ShadowEllipses, lights: Optional[np.ndarray] = None, dir
         disagreement=float(1.0 - same.mean()),
         texels_agreeing_mean=float(same.mean()),
         texels_agreeing_min=float(same.min()),
+        lights_mostly_agreeing=float((same >= 0.8).mean()),
         lights=len(lights),
     )

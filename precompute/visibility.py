@@ -12,6 +12,7 @@ surface between texel centres is the triangulated grid through them.
 
 from __future__ import annotations
 
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import Optional, Union
 
@@ -19,10 +20,9 @@ import numpy as np
 
 from .errors import InputError
 from .progress import Progress, report, scaled
-from .raycast import TileScene
 
-#: Rays traced per batch (bounds the memory of origins and results).
-BATCH_RAYS = 1 << 21
+
+from .raycast import TileScene, default_threads
 
 #: Ray origins are lifted along the normal by this fraction of a texel, so a
 #: ray does not hit the triangles around its own vertex.
@@ -276,41 +276,53 @@ def heightfield(
     origins = ray_origins(h, e, normals).reshape(-1, 3)
     n = len(d)
     texels = rows * cols
-    hit_uv = np.full((n, rows, cols, 2), np.nan, dtype=np.float32)
-    escaped = np.ones((n, rows, cols), dtype=bool)
-    distance = np.zeros((n, rows, cols), dtype=np.float32)
-    own_uv = texel_uv(rows, cols).reshape(-1, 2)
+    hit_uv = np.empty((n, texels, 2), dtype=np.float32)
+    escaped = np.empty((n, texels), dtype=bool)
+    distance = np.empty((n, texels), dtype=np.float32)
+    own_uv = texel_uv(rows, cols).reshape(-1, 2).astype(np.float32)
     flat_normals = normals.reshape(-1, 3)
-    per_batch = max(1, BATCH_RAYS // texels)
-    for s in range(0, n, per_batch):
-        sl = slice(s, min(n, s + per_batch))
-        k = sl.stop - sl.start
-        # Rays below a texel's tangent plane run straight into its own surface:
-        # blocked at the texel itself, no need to trace them (about half of a
+    max_reentries = scene._default_reentries(d)
+
+    def one_direction(k: int) -> None:
+        # Rays below a texel's tangent plane run straight into its own
+        # surface: blocked at the texel itself, not traced (about half of a
         # sphere set).
-        up = (flat_normals[None] @ d[sl][:, :, None])[..., 0] > 0  # (k, texels)
-        o = np.broadcast_to(origins, (k, texels, 3))[up]
-        dd = np.broadcast_to(d[sl][:, None, :], (k, texels, 3))[up]
-        res = scene.trace(
-            o, dd, threads=threads,
-            progress=scaled(progress, s / n, sl.stop / n),
-        )
-        uv = np.broadcast_to(own_uv, (k, texels, 2)).copy()
-        esc = np.zeros((k, texels), dtype=bool)
-        dist = np.zeros((k, texels))
-        tuv = np.full((len(o), 2), np.nan)
-        tuv[res.hit] = res.position[res.hit, :2] / e
+        up = np.nonzero(flat_normals @ d[k] > 0)[0]
+        hit_uv[k] = own_uv
+        escaped[k] = False
+        distance[k] = 0.0
+        if len(up) == 0:
+            return
+        res = scene.trace(origins[up], np.broadcast_to(d[k], (len(up), 3)),
+                          max_reentries=max_reentries, threads=1)
+        uv32 = np.full((len(up), 2), np.nan, dtype=np.float32)
+        hit = res.hit
+        uv = res.position[hit, :2] / e  # only hits: arithmetic on NaN is slow
         if periodic:
-            tuv[res.hit] = np.mod(tuv[res.hit], 1.0)
-        uv[up] = tuv
-        esc[up] = ~res.hit
-        dist[up] = np.where(np.isfinite(res.distance), res.distance, 0.0)
-        uv32 = uv.astype(np.float32)
-        uv32[uv32 >= 1.0] = 0.0  # float32 rounding of values just below 1 wraps to 0
-        hit_uv[sl] = uv32.reshape(k, rows, cols, 2)
-        escaped[sl] = esc.reshape(k, rows, cols)
-        distance[sl] = dist.reshape(k, rows, cols)
-        report(progress, sl.stop / n, f"visibility {sl.stop}/{n} directions")
+            uv = np.mod(uv, 1.0)
+        uvh = uv.astype(np.float32)
+        uvh[uvh >= 1.0] = 0.0  # float32 rounding of values just below 1 wraps to 0
+        uv32[hit] = uvh
+        hit_uv[k, up] = uv32
+        escaped[k, up] = ~hit
+        dist = res.distance
+        dist[~np.isfinite(dist)] = 0.0
+        distance[k, up] = dist
+
+    # One task per direction, traced by a thread pool (embreex releases the GIL).
+    nthreads = threads or default_threads()
+    if nthreads == 1:
+        for k in range(n):
+            one_direction(k)
+            report(progress, (k + 1) / n, f"visibility {k + 1}/{n} directions")
+    else:
+        with ThreadPoolExecutor(max_workers=nthreads) as pool:
+            for done, _ in enumerate(pool.map(one_direction, range(n)), start=1):
+                if done % 8 == 0 or done == n:
+                    report(progress, done / n, f"visibility {done}/{n} directions")
+    hit_uv = hit_uv.reshape(n, rows, cols, 2)
+    escaped = escaped.reshape(n, rows, cols)
+    distance = distance.reshape(n, rows, cols)
     return HeightfieldVisibility(
         directions=d,
         hit_uv=hit_uv,

@@ -10,6 +10,7 @@ from __future__ import annotations
 import dataclasses
 import itertools
 import math
+import pickle
 import time
 
 import numpy as np
@@ -141,6 +142,10 @@ def test_sets_are_deterministic_and_frozen():
     with pytest.raises(dataclasses.FrozenInstanceError):
         a.domain = "hemisphere"
     assert "n=200" in repr(a)
+    a.lookup([0.0, 0.0, 1.0])  # fills the cache; the copy must not depend on it
+    copy = pickle.loads(pickle.dumps(a))  # sets travel to the bake worker by pickle
+    assert copy == a and not copy.vectors.flags.writeable
+    np.testing.assert_array_equal(copy.lookup([0.3, 0.2, -0.9])[1], a.lookup([0.3, 0.2, -0.9])[1])
 
 
 @pytest.mark.parametrize("domain", ["sphere", "hemisphere"])
