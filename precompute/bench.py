@@ -61,9 +61,7 @@ def _tile(preset_file: str):
 def scattering_pass(tr: Transport, y0: np.ndarray, view) -> np.ndarray:
     """One scattering pass: every texel gathers, through S_i, the light its
     neighbours reflect toward it, and reflects it toward the viewer."""
-    t = tr.table
-    z = t.weights[..., None] * t.lookup_bilinear(y0)
-    return tr.reflect_toward(z, view)
+    return tr.gather(y0, view)
 
 
 def throughput(repeat: int) -> dict:

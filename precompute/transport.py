@@ -56,6 +56,11 @@ VIEW_CACHE_SIZE = 64
 class LookupTable:
     """Per texel and direction: what the texel sees (from visibility data).
 
+    Only the *active* (direction, texel) pairs — a ray above the texel's
+    tangent plane that hits the geometry — take part in lookups; they are
+    kept as flat lists, which is usually a small part of N×T (rays toward
+    the sky escape, rays below the tangent plane have no weight).
+
     Attributes
     ----------
     directions : (N,3) float64
@@ -69,15 +74,23 @@ class LookupTable:
         Signed ⟨n_p, d_i⟩.
     escaped : (N,T) bool
         Ray i from texel p left the geometry.
-    nearest : (N,T) int32
-        Flat index of the texel nearest to the hit (0 where escaped).
-    bilinear_index : (N,T,4) int32
-        Flat indices of the four texels around the hit.
-    bilinear_weight : (N,T,4) float32
-        Their bilinear weights (0 where escaped).
+    pairs : (M,) int64
+        Flat indices i·T + p of the active pairs.
+    pair_texel : (M,) int64
+        Their texel p.
+    taps : (M,4) int64
+        Flat indices i·T + q of the four texels q around each hit (bilinear).
+    tap_weights : (M,4) float32
+        w_i(p) times the bilinear weights.
+    nearest : (M,) int64
+        Flat index i·T + q of the texel nearest to each hit.
+    pair_weights : (M,) float32
+        w_i(p) of each active pair.
     local_directions : (N,T,3) float32 or None
         Per-texel directions when the base is curved (thesis 6.4); None for
         the flat case where every texel uses ``directions``.
+    shape : tuple
+        Texture shape the T texels come from, e.g. (H, W).
     """
 
     directions: np.ndarray
@@ -85,9 +98,12 @@ class LookupTable:
     weights: np.ndarray
     cosines: np.ndarray
     escaped: np.ndarray
+    pairs: np.ndarray
+    pair_texel: np.ndarray
+    taps: np.ndarray
+    tap_weights: np.ndarray
     nearest: np.ndarray
-    bilinear_index: np.ndarray
-    bilinear_weight: np.ndarray
+    pair_weights: np.ndarray
     local_directions: Optional[np.ndarray] = None
     shape: tuple = field(default=())
 
@@ -99,18 +115,39 @@ class LookupTable:
     def n_texels(self) -> int:
         return self.normals.shape[0]
 
-    def lookup_nearest(self, y: np.ndarray) -> np.ndarray:
-        """y (N,T,C) per-direction texture → (N,T,C) value at each ray's hit (nearest texel, 0 if escaped)."""
-        out = np.take_along_axis(y, self.nearest[..., None].astype(np.intp), axis=1)
-        out[self.escaped] = 0.0
+    def primary(self, y: np.ndarray) -> np.ndarray:
+        """w_i(p) · y[i, S_i[p]] with bilinear interpolation, for the active pairs.
+
+        Parameters
+        ----------
+        y : (N,T,C) float
+            Radiance leaving each texel toward −d_i.
+
+        Returns
+        -------
+        (M,C) float32
+        """
+        flat = y.reshape(-1, y.shape[-1])
+        g = flat[self.taps]  # (M,4,C)
+        return np.einsum("mkc,mk->mc", g, self.tap_weights).astype(np.float32, copy=False)
+
+    def secondary(self, y: np.ndarray) -> np.ndarray:
+        """w_i(p) · y[i, S_i[p]] at the nearest texel, for the active pairs → (M,C) float32."""
+        flat = y.reshape(-1, y.shape[-1])
+        return (flat[self.nearest] * self.pair_weights[:, None]).astype(np.float32, copy=False)
+
+    def texel_sum(self, z: np.ndarray) -> np.ndarray:
+        """Σ over the directions of per-pair values z (M,C) → (T,C) float32."""
+        out = np.empty((self.n_texels, z.shape[1]), np.float32)
+        for c in range(z.shape[1]):
+            out[:, c] = np.bincount(self.pair_texel, weights=z[:, c], minlength=self.n_texels)
         return out
 
-    def lookup_bilinear(self, y: np.ndarray) -> np.ndarray:
-        """y (N,T,C) → (N,T,C) bilinearly interpolated value at each ray's hit (0 if escaped)."""
-        n, t, c = y.shape
-        idx = self.bilinear_index.reshape(n, t * 4).astype(np.intp)
-        g = np.take_along_axis(y, idx[..., None], axis=1).reshape(n, t, 4, c)
-        return np.einsum("ntkc,ntk->ntc", g, self.bilinear_weight)
+    def dense(self, z: np.ndarray) -> np.ndarray:
+        """Per-pair values (M,C) → (N,T,C) float32, zero for inactive pairs."""
+        out = np.zeros((self.n_directions * self.n_texels, z.shape[1]), np.float32)
+        out[self.pairs] = z
+        return out.reshape(self.n_directions, self.n_texels, z.shape[1])
 
 
 def solid_angles(vis) -> np.ndarray:
@@ -158,23 +195,59 @@ def heightfield_lookup(vis, importance: Optional[np.ndarray] = None,
     # Normalize to the exact cosine integral π (see module docstring).
     w = np.where(total > 0, w * (np.pi / np.where(total > 0, total, 1.0)), 0.0)
     escaped = vis.escaped.reshape(n, t)
-    uv = vis.hit_uv.reshape(n, t, 2)
-    idx, wts = bilinear_taps(uv, rows, cols, vis.periodic)
-    nearest = nearest_texel(uv, rows, cols, vis.periodic)
-    wts[escaped] = 0.0
-    idx[escaped] = 0
-    nearest[escaped] = 0
+    return table_from_hits(
+        directions=d, normals=normals, weights=w, cosines=cos, escaped=escaped,
+        hit_uv=vis.hit_uv.reshape(n, t, 2), texture_shape=(rows, cols), periodic=vis.periodic,
+        local_directions=ld,
+    )
+
+
+def table_from_hits(*, directions, normals, weights, cosines, escaped, hit_uv, texture_shape,
+                    periodic, local_directions=None) -> LookupTable:
+    """A :class:`LookupTable` from per-pair hit UVs on a texture of ``texture_shape``.
+
+    Parameters
+    ----------
+    directions : (N,3) float
+    normals : (T,3) float
+    weights, cosines : (N,T) float
+    escaped : (N,T) bool
+    hit_uv : (N,T,2) float
+        UV of each hit on the texture (NaN or anything where escaped).
+    texture_shape : (rows, cols)
+        The texture the UVs address; T = rows·cols.
+    periodic : bool
+        Whether lookups wrap around the texture.
+    local_directions : (N,T,3) float, optional
+
+    Returns
+    -------
+    LookupTable
+    """
+    rows, cols = texture_shape
+    n, t = weights.shape
+    active = (~escaped) & (weights > 0)
+    pairs = np.flatnonzero(active)
+    d_idx = pairs // t
+    uv = hit_uv.reshape(n * t, 2)[pairs]
+    idx, wts = bilinear_taps(uv, rows, cols, periodic)
+    near = nearest_texel(uv, rows, cols, periodic)
+    base = (d_idx * t)[:, None]
+    pw = weights.reshape(-1)[pairs]
     return LookupTable(
-        directions=d,
-        normals=normals.astype(np.float32),
-        weights=w.astype(np.float32),
-        cosines=cos.astype(np.float32),
-        escaped=escaped.copy(),
-        nearest=nearest.astype(np.int32),
-        bilinear_index=idx.astype(np.int32),
-        bilinear_weight=wts.astype(np.float32),
-        local_directions=None if ld is None else ld.astype(np.float32),
-        shape=(rows, cols),
+        directions=np.asarray(directions, dtype=np.float64),
+        normals=np.asarray(normals, dtype=np.float32),
+        weights=np.asarray(weights, dtype=np.float32),
+        cosines=np.asarray(cosines, dtype=np.float32),
+        escaped=np.ascontiguousarray(escaped),
+        pairs=pairs.astype(np.int64),
+        pair_texel=(pairs % t).astype(np.int64),
+        taps=(base + idx).astype(np.int64),
+        tap_weights=(wts * pw[:, None]).astype(np.float32),
+        nearest=(d_idx * t + near).astype(np.int64),
+        pair_weights=pw.astype(np.float32),
+        local_directions=None if local_directions is None else np.asarray(local_directions, np.float32),
+        shape=tuple(texture_shape),
     )
 
 
@@ -271,6 +344,39 @@ class Transport:
         out[~above] = 0.0
         return out.astype(np.float32)
 
+    def gather(self, y: np.ndarray, wo, *, specular: bool = True) -> np.ndarray:
+        """One scattering pass: every texel gathers through S_i (bilinear) the
+        radiance ``y`` its surroundings send toward it and reflects it toward ``wo``.
+
+        Parameters
+        ----------
+        y : (N,T,3) float
+            Radiance leaving each texel q toward −d_i.
+        wo : (3,) float
+            Outgoing direction.
+
+        Returns
+        -------
+        (T,3) float32
+        """
+        return self.reflect_pairs(self.table.primary(y), wo, specular=specular)
+
+    def reflect_pairs(self, z: np.ndarray, wo, *, specular: bool = True) -> np.ndarray:
+        """Like :meth:`reflect_toward` for per-pair incident light z (M,3) → (T,3) float32."""
+        t = self.table
+        b = self.brdf
+        wo = np.asarray(wo, dtype=np.float32)
+        ndo = t.normals @ wo  # (T,)
+        if specular and b.has_specular:
+            lobe = self._view_lobe(wo, ndo).reshape(-1)[t.pairs]
+            zz = np.concatenate([z, z * (lobe * b.specular[t.pair_texel])[:, None]], axis=1)
+            sums = t.texel_sum(zz)
+            out = (b.albedo / np.pi) * sums[:, :3] + sums[:, 3:]
+        else:
+            out = (b.albedo / np.pi) * t.texel_sum(z)
+        out[ndo <= 0] = 0.0
+        return out.astype(np.float32, copy=False)
+
     def _view_lobe(self, wo: np.ndarray, ndo: np.ndarray) -> np.ndarray:
         """(N,T) lobe values for incident d_j and one outgoing direction (cached per view)."""
         key = tuple(np.round(wo.astype(np.float64), 9))
@@ -323,6 +429,15 @@ class Transport:
             ys = np.matmul(lobe, z[:, q, :].transpose(1, 0, 2))  # (c,N,3)
             y[:, q, :] += (b.specular[q][:, None, None] * ys).transpose(1, 0, 2)
         return y
+
+    def scatter_pairs(self, z: np.ndarray) -> np.ndarray:
+        """:meth:`scatter` for per-pair incident light z (M,3) → (N,T,3) float32."""
+        t = self.table
+        b = self.brdf
+        if not b.has_specular:
+            diffuse = (b.albedo / np.pi) * t.texel_sum(z)
+            return np.broadcast_to(diffuse[None], (t.n_directions, t.n_texels, 3))
+        return self.scatter(t.dense(z))
 
     def _scatter_lobe(self, start: int, q: np.ndarray) -> np.ndarray:
         """(c,N,N) float32 lobe of texels ``q`` (positions start… in the specular list) for all pairs."""
@@ -410,11 +525,10 @@ class Transport:
         # Y_k for k = 1 .. bounces-1 (internal bounces: nearest lookups).
         ys = [y]
         for k in range(1, bounces):
-            zk = t.weights[..., None] * t.lookup_nearest(ys[-1])
-            ys.append(self.scatter(zk))
+            ys.append(self.scatter_pairs(t.secondary(ys[-1])))
             report(progress, 0.05 + 0.8 * k / max(1, bounces), f"bounce {k + 1}/{bounces}")
-        # Primary lookups for the final gathers toward the viewer.
-        zb = [t.weights[..., None] * t.lookup_bilinear(yk) for yk in ys[:bounces]]
+        # Primary lookups (bilinear) for the final gathers toward the viewer.
+        zb = [t.primary(yk) for yk in ys[:bounces]]
         view_list = [view] if views is None else list(views)
         results = []
         for v in view_list:
@@ -422,7 +536,7 @@ class Transport:
             direct = self._reflect_light(l, vv[None, None, :])[0] * e_q
             if z_env is not None:
                 direct = direct + self.reflect_toward(z_env, vv)
-            bl = tuple(self.reflect_toward(z, vv).reshape(t.shape + (3,)) for z in zb)
+            bl = tuple(self.reflect_pairs(z, vv).reshape(t.shape + (3,)) for z in zb)
             results.append(TransportResult(
                 direct=direct.reshape(t.shape + (3,)).astype(np.float32),
                 bounces=bl, light=l, view=vv,

@@ -9,7 +9,6 @@ bytes; a bundle that cannot be read raises one :class:`BundleError` line.
 from __future__ import annotations
 
 import json
-import os
 from pathlib import Path
 
 import numpy as np

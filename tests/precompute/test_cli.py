@@ -24,6 +24,8 @@ import OpenImageIO as oiio
 import pytest
 
 from precompute import bundle as bundlemod
+from precompute import pipeline
+from precompute.errors import format_bytes
 
 REPO = Path(__file__).resolve().parents[2]
 TIMEOUT = 120
@@ -193,11 +195,11 @@ def test_inspect_prints_text_and_json(baked):
 def test_contact_sheet_is_a_png_of_sensible_size(baked, tmp_path):
     _, out, sheet, res = baked
     assert res.returncode == 0, res.stderr
-    for path in (sheet, tmp_path / "again.png"):
-        if path != sheet:
-            r = run_cli("contact-sheet", out, "--out", path)
-            assert r.returncode == 0, r.stderr
-            assert r.stdout.strip() == f"wrote {path}"
+    again = tmp_path / "again.png"
+    r = run_cli("contact-sheet", out, "--out", again)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.strip() == f"wrote {again}"
+    for path in (sheet, again):  # from `bake --contact-sheet` and from `contact-sheet`
         assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
         inp = oiio.ImageInput.open(str(path))
         assert inp is not None, oiio.geterror()
@@ -280,7 +282,7 @@ def test_quiet_prints_no_progress(exr, tmp_path):
                   "--out", out)
     assert res.returncode == 0, res.stderr
     assert res.stderr == ""
-    assert res.stdout.splitlines() == [res.stdout.splitlines()[0]]  # the summary line only
+    assert len(res.stdout.splitlines()) == 1  # the summary line only, no timings
     assert res.stdout.startswith(f"wrote {out}")
     # Also with an explicit progress format: --quiet wins.
     out2 = tmp_path / "q2.loom"
@@ -386,6 +388,9 @@ def test_memory_budget_of_a_preset_bake(tmp_path):
     line = assert_user_error(run_cli("bake", preset, "--out", out, "--max-memory", 0.001), out,
                              "needs about", "budget of 1.0 MiB")
     assert "16×16 texels × 16 directions" in line
+    # The estimate itself is stated (the specular material adds its scatter buffers).
+    estimate = pipeline.estimate_memory(16, 16, 16, pipeline.PRODUCTS, 1, True)
+    assert f"needs about {format_bytes(estimate)} of memory" in line
 
 
 def test_output_path_errors(tmp_path, exr):
