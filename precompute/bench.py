@@ -99,8 +99,7 @@ def table_6_1(repeat: int) -> list:
         brdf = microbrdf.from_materials(tile.material, p.materials)
         tr = Transport(heightfield_lookup(vis), brdf)
         lv = shadows.interpolated(vis, light)
-        y0 = tr._reflect_light(light, -tr._per_texel_dirs(), check_outgoing=False) * \
-            (np.clip(tr.table.normals @ light.astype(np.float32), 0, None) * lv.reshape(-1))[None, :, None]
+        y0 = tr.sun(light, light_visibility=lv)
         scattering_pass(tr, y0, view)  # warm the per-view lobe cache, as a renderer would
         t_pass, _ = _best(lambda: scattering_pass(tr, y0, view), repeat)
         _, peak = tracemalloc.get_traced_memory()

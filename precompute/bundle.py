@@ -16,7 +16,7 @@ from functools import cached_property
 from pathlib import Path
 import numpy as np
 
-from .errors import BundleError, BundleExistsError, InputError
+from .errors import BundleError, BundleExistsError, CancelledError, InputError
 from .images import read_image, write_image
 
 FORMAT = "loomlight-bundle"
@@ -106,6 +106,18 @@ class BundleWriter:
         with (self.tmp / MANIFEST).open("w", encoding="utf-8") as f:
             json.dump(_jsonable(doc), f, indent=2, sort_keys=True)
             f.write("\n")
+        # The two renames below must not be split by a cancel (SIGTERM),
+        # which could leave the old bundle moved aside and no new one.
+        blocked = _block_cancel_signals()
+        try:
+            return self._move_into_place()
+        finally:
+            try:
+                _unblock(blocked)
+            except CancelledError:
+                pass  # a cancel that arrived while moving the bundle into place is too late
+
+    def _move_into_place(self) -> Path:
         old = None
         if self.out.exists():
             if not self.force:
@@ -122,6 +134,22 @@ class BundleWriter:
         if old is not None:
             shutil.rmtree(old, ignore_errors=True)
         return self.out
+
+
+def _block_cancel_signals():
+    import signal
+    import threading
+
+    if not hasattr(signal, "pthread_sigmask") or threading.current_thread() is not threading.main_thread():
+        return None
+    return signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGTERM, signal.SIGINT})
+
+
+def _unblock(previous) -> None:
+    import signal
+
+    if previous is not None:
+        signal.pthread_sigmask(signal.SIG_SETMASK, previous)
 
 
 def _jsonable(x):

@@ -204,6 +204,7 @@ def cmd_bake(args) -> int:
     prog = _progress(args)
     path = pipeline.bake_preset(args.preset, args.out, force=args.force, progress=prog,
                                 max_memory=args.max_memory, threads=args.threads)
+    _job_written()
     _print_summary(path, args.quiet)
     if args.contact_sheet:
         from . import contact_sheet
@@ -219,6 +220,7 @@ def cmd_visibility(args) -> int:
     job = _image_job(args, ("visibility", "shadow_ellipses"), [((0.8, 0.8, 0.8), 0.0, 20.0, "phong")], {})
     path = pipeline.run_job(job, args.out, force=args.force, progress=_progress(args),
                             max_memory=args.max_memory, threads=args.threads)
+    _job_written()
     _print_summary(path, args.quiet)
     return 0
 
@@ -238,6 +240,7 @@ def cmd_brdf(args) -> int:
                      {"brdf_lights": args.lights, "brdf_views": args.views, "bounces": args.bounces})
     path = pipeline.run_job(job, args.out, force=args.force, progress=_progress(args),
                             max_memory=args.max_memory, threads=args.threads)
+    _job_written()
     _print_summary(path, args.quiet)
     return 0
 
@@ -282,6 +285,12 @@ def _raise_cancel(signum, frame):
     raise CancelledError("cancelled")
 
 
+def _job_written() -> None:
+    """The bundle is in place: from now on SIGTERM just ends the process (no "cancelled" message)."""
+    for s in (signal.SIGTERM,) + ((signal.SIGBREAK,) if hasattr(signal, "SIGBREAK") else ()):
+        signal.signal(s, signal.SIG_DFL)
+
+
 def main(argv=None) -> int:
     """Run the CLI; returns the exit status."""
     args = build_parser().parse_args(argv)
@@ -296,6 +305,13 @@ def main(argv=None) -> int:
     except KeyboardInterrupt:
         print("cancelled; nothing written", file=sys.stderr)
         return EXIT_CANCELLED
+    except BrokenPipeError:
+        # The reader went away (e.g. `inspect --json | head`): not an error.
+        try:
+            sys.stdout = open(os.devnull, "w")
+        except OSError:
+            pass
+        return 0
     except LoomlightError as e:
         # One line, whatever the message holds (OpenImageIO errors span several).
         line = "; ".join(part.strip() for part in str(e).splitlines() if part.strip())

@@ -108,8 +108,13 @@ def from_materials(material_ids: np.ndarray, materials) -> MicroBRDF:
         alb = np.broadcast_to(np.asarray(alb, dtype=np.float64), (3,))
         if lobe not in LOBES:
             raise InputError(f"unknown lobe {lobe!r}; use one of {', '.join(LOBES)}")
-        if np.any(alb < 0) or np.any(alb > 1) or not 0 <= ks <= 1 or not n > 0:
-            raise InputError("albedo and specular must lie in [0, 1] and the exponent be > 0")
+        if not (np.all((alb >= 0) & (alb <= 1)) and 0 <= ks <= 1 and n > 0 and np.isfinite(n)):
+            raise InputError("albedo and specular must lie in [0, 1] and the exponent be a positive number")
+        if np.any(alb + ks > 1 + 1e-9):
+            raise InputError(
+                f"albedo + specular must not exceed 1 in any channel (got {np.round(alb + ks, 3).tolist()}): "
+                "the micro surface would reflect more light than it receives"
+            )
         rows.append((alb, float(ks), float(n), lobe == "blinn-phong"))
     if len(rows) == 0:
         raise InputError("at least one material is needed")

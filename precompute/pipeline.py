@@ -24,7 +24,7 @@ from . import curvature as curvmod
 from . import directions as dirmod
 from . import gonio, microbrdf, shadows, visibility
 from .bundle import BundleWriter, check_output, to_atlas
-from .errors import InputError, MemoryBudgetError
+from .errors import CancelledError, InputError, MemoryBudgetError
 from .progress import Progress, report, scaled
 from .transport import Transport, heightfield_lookup
 
@@ -182,6 +182,9 @@ def run_job(job: BakeJob, out, *, force: bool = False, progress: Progress = None
         raise InputError(f"unknown products: {', '.join(sorted(unknown))}")
     if int(s.directions) < 3:
         raise InputError(f"need at least 3 directions, got {s.directions}")
+    if threads is not None and (isinstance(threads, bool) or not isinstance(threads, (int, np.integer))
+                                or threads < 1):
+        raise InputError(f"threads must be a whole number >= 1, got {threads!r}")
     brdf = microbrdf.from_materials(job.material_ids, job.materials)
     est = check_memory(job, max_memory)
     timings: dict[str, float] = {}
@@ -343,7 +346,11 @@ def run_job(job: BakeJob, out, *, force: bool = False, progress: Progress = None
             },
         }
         path = w.commit(manifest)
-    report(progress, 1.0, f"wrote {path.name}")
+    try:
+        report(progress, 1.0, f"wrote {path.name}")
+    except CancelledError:
+        pass  # the bundle is complete; a cancel now is too late to undo it
+
     return path
 
 

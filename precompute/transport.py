@@ -22,9 +22,18 @@ discrete system, whatever the direction count. As in the thesis (6.2.2),
 primary lookups (from the point the viewer sees) interpolate bilinearly,
 secondary ones take the nearest texel.
 
+Only what is used is computed. A (direction, texel) pair is *active* when
+its ray is above the texel's tangent plane and hits the geometry — only
+those gather light (rays to the sky gather the environment instead). An
+entry Y[i, q] is a *target* when some active pair's lookup reads it. Both
+sets are usually a small part of N×T, so radiance is stored per target and
+incident light per active pair, and the specular part of a bounce runs over
+the (target, active pair) combinations of each texel instead of all N×N
+direction pairs. This is still the exact quadrature over the direction set.
+
 The same code serves any discretization that provides, per texel and
-direction, the hit texel (a :class:`LookupTable`): heightfield textures now,
-atlas textures and vertex tables later.
+direction, where the ray hits on a texture (a :class:`LookupTable`):
+heightfield textures now, atlas textures and vertex tables later.
 """
 
 from __future__ import annotations
@@ -39,27 +48,30 @@ from .microbrdf import MicroBRDF, lobe_from_cosines
 from .progress import Progress, report
 from .texels import bilinear_taps, nearest_texel
 
-#: Direction pairs per chunk in the N×N specular scattering step (small
-#: enough that its element-wise passes stay in cache).
-SCATTER_CHUNK_ELEMENTS = 1 << 20
+#: Specular lobe values of the (target, incident pair) combinations are
+#: kept for later lights and bounces when they fit in this many bytes
+#: (12 bytes per combination: two int32 positions and a float32 lobe).
+LOBE_CACHE_BYTES = 512 * 2**20
 
-#: The specular lobe of every texel for every pair of sample directions does
-#: not depend on the light, so it is kept (as float16) for later lights and
-#: bounces when it fits in this many bytes.
-LOBE_CACHE_BYTES = 640 * 2**20
+#: Combinations evaluated per chunk when they are not cached.
+COMBINATION_CHUNK = 1 << 21
 
-#: View directions whose per-texel lobes are kept (one (N,T) array each).
+#: View directions whose per-pair lobes are kept.
 VIEW_CACHE_SIZE = 64
+
+
+def _csr(keys: np.ndarray, size: int) -> tuple[np.ndarray, np.ndarray]:
+    """Order of ``keys`` (stable) and offsets of each key value 0..size-1."""
+    order = np.argsort(keys, kind="stable")
+    counts = np.bincount(keys, minlength=size)
+    offsets = np.zeros(size + 1, dtype=np.int64)
+    np.cumsum(counts, out=offsets[1:])
+    return order, offsets
 
 
 @dataclass
 class LookupTable:
     """Per texel and direction: what the texel sees (from visibility data).
-
-    Only the *active* (direction, texel) pairs — a ray above the texel's
-    tangent plane that hits the geometry — take part in lookups; they are
-    kept as flat lists, which is usually a small part of N×T (rays toward
-    the sky escape, rays below the tangent plane have no weight).
 
     Attributes
     ----------
@@ -75,20 +87,27 @@ class LookupTable:
     escaped : (N,T) bool
         Ray i from texel p left the geometry.
     pairs : (M,) int64
-        Flat indices i·T + p of the active pairs.
-    pair_texel : (M,) int64
-        Their texel p.
+        Flat indices i·T + p of the active pairs (ray above the tangent
+        plane, hitting the geometry).
+    pair_texel, pair_dir : (M,) int64
+        Their texel p and direction i.
+    pair_weights : (M,) float32
+        w_i(p).
+    targets : (K,) int64
+        Sorted flat indices i·T + q of the radiance entries Y[i, q] that
+        lookups read.
+    target_texel, target_dir : (K,) int64
     taps : (M,4) int64
-        Flat indices i·T + q of the four texels q around each hit (bilinear).
+        Positions in ``targets`` of the four texels around each hit (bilinear).
     tap_weights : (M,4) float32
         w_i(p) times the bilinear weights.
     nearest : (M,) int64
-        Flat index i·T + q of the texel nearest to each hit.
-    pair_weights : (M,) float32
-        w_i(p) of each active pair.
+        Position in ``targets`` of the texel nearest to each hit.
+    sky : (S,) int64
+        Flat indices of the pairs whose ray escaped with weight > 0 (they
+        see the environment).
     local_directions : (N,T,3) float32 or None
-        Per-texel directions when the base is curved (thesis 6.4); None for
-        the flat case where every texel uses ``directions``.
+        Per-texel directions when the base is curved (thesis 6.4).
     shape : tuple
         Texture shape the T texels come from, e.g. (H, W).
     """
@@ -100,10 +119,15 @@ class LookupTable:
     escaped: np.ndarray
     pairs: np.ndarray
     pair_texel: np.ndarray
+    pair_dir: np.ndarray
+    pair_weights: np.ndarray
+    targets: np.ndarray
+    target_texel: np.ndarray
+    target_dir: np.ndarray
     taps: np.ndarray
     tap_weights: np.ndarray
     nearest: np.ndarray
-    pair_weights: np.ndarray
+    sky: np.ndarray
     local_directions: Optional[np.ndarray] = None
     shape: tuple = field(default=())
 
@@ -116,38 +140,27 @@ class LookupTable:
         return self.normals.shape[0]
 
     def primary(self, y: np.ndarray) -> np.ndarray:
-        """w_i(p) · y[i, S_i[p]] with bilinear interpolation, for the active pairs.
-
-        Parameters
-        ----------
-        y : (N,T,C) float
-            Radiance leaving each texel toward −d_i.
-
-        Returns
-        -------
-        (M,C) float32
-        """
-        flat = y.reshape(-1, y.shape[-1])
-        g = flat[self.taps]  # (M,4,C)
+        """w_i(p) · Y[i, S_i[p]], bilinear, for the active pairs: y (K,C) → (M,C) float32."""
+        g = y[self.taps]  # (M,4,C)
         return np.einsum("mkc,mk->mc", g, self.tap_weights).astype(np.float32, copy=False)
 
     def secondary(self, y: np.ndarray) -> np.ndarray:
-        """w_i(p) · y[i, S_i[p]] at the nearest texel, for the active pairs → (M,C) float32."""
-        flat = y.reshape(-1, y.shape[-1])
-        return (flat[self.nearest] * self.pair_weights[:, None]).astype(np.float32, copy=False)
+        """w_i(p) · Y[i, S_i[p]] at the nearest texel: y (K,C) → (M,C) float32."""
+        return (y[self.nearest] * self.pair_weights[:, None]).astype(np.float32, copy=False)
 
-    def texel_sum(self, z: np.ndarray) -> np.ndarray:
-        """Σ over the directions of per-pair values z (M,C) → (T,C) float32."""
+    def texel_sum(self, z: np.ndarray, texel: Optional[np.ndarray] = None) -> np.ndarray:
+        """Σ over the pairs of each texel: z (M,C) → (T,C) float32 (``texel`` defaults to pair_texel)."""
+        key = self.pair_texel if texel is None else texel
         out = np.empty((self.n_texels, z.shape[1]), np.float32)
         for c in range(z.shape[1]):
-            out[:, c] = np.bincount(self.pair_texel, weights=z[:, c], minlength=self.n_texels)
+            out[:, c] = np.bincount(key, weights=z[:, c], minlength=self.n_texels)
         return out
 
-    def dense(self, z: np.ndarray) -> np.ndarray:
-        """Per-pair values (M,C) → (N,T,C) float32, zero for inactive pairs."""
-        out = np.zeros((self.n_directions * self.n_texels, z.shape[1]), np.float32)
-        out[self.pairs] = z
-        return out.reshape(self.n_directions, self.n_texels, z.shape[1])
+    def dense_targets(self, y: np.ndarray) -> np.ndarray:
+        """Target values (K,C) → (N,T,C) float32 with zeros where nothing is read."""
+        out = np.zeros((self.n_directions * self.n_texels, y.shape[1]), np.float32)
+        out[self.targets] = y
+        return out.reshape(self.n_directions, self.n_texels, y.shape[1])
 
 
 def solid_angles(vis) -> np.ndarray:
@@ -194,9 +207,8 @@ def heightfield_lookup(vis, importance: Optional[np.ndarray] = None,
     total = w.sum(axis=0)
     # Normalize to the exact cosine integral π (see module docstring).
     w = np.where(total > 0, w * (np.pi / np.where(total > 0, total, 1.0)), 0.0)
-    escaped = vis.escaped.reshape(n, t)
     return table_from_hits(
-        directions=d, normals=normals, weights=w, cosines=cos, escaped=escaped,
+        directions=d, normals=normals, weights=w, cosines=cos, escaped=vis.escaped.reshape(n, t),
         hit_uv=vis.hit_uv.reshape(n, t, 2), texture_shape=(rows, cols), periodic=vis.periodic,
         local_directions=ld,
     )
@@ -213,7 +225,7 @@ def table_from_hits(*, directions, normals, weights, cosines, escaped, hit_uv, t
     weights, cosines : (N,T) float
     escaped : (N,T) bool
     hit_uv : (N,T,2) float
-        UV of each hit on the texture (NaN or anything where escaped).
+        UV of each hit on the texture (anything where escaped).
     texture_shape : (rows, cols)
         The texture the UVs address; T = rows·cols.
     periodic : bool
@@ -225,27 +237,41 @@ def table_from_hits(*, directions, normals, weights, cosines, escaped, hit_uv, t
     LookupTable
     """
     rows, cols = texture_shape
+    weights = np.asarray(weights)
+    escaped = np.asarray(escaped, dtype=bool)
     n, t = weights.shape
     active = (~escaped) & (weights > 0)
     pairs = np.flatnonzero(active)
     d_idx = pairs // t
-    uv = hit_uv.reshape(n * t, 2)[pairs]
+    uv = np.asarray(hit_uv).reshape(n * t, 2)[pairs]
     idx, wts = bilinear_taps(uv, rows, cols, periodic)
     near = nearest_texel(uv, rows, cols, periodic)
-    base = (d_idx * t)[:, None]
     pw = weights.reshape(-1)[pairs]
+    # Y[i, q] is read where a ray along d_i lands on q (lookups keep the direction).
+    flat_taps = d_idx[:, None] * t + idx
+    flat_near = d_idx * t + near
+    targets, inverse = np.unique(np.concatenate([flat_taps.ravel(), flat_near]), return_inverse=True)
+    m = len(pairs)
+    taps = inverse[: 4 * m].reshape(m, 4)
+    nearest = inverse[4 * m:]
+    sky = np.flatnonzero(escaped & (weights > 0))
     return LookupTable(
         directions=np.asarray(directions, dtype=np.float64),
         normals=np.asarray(normals, dtype=np.float32),
-        weights=np.asarray(weights, dtype=np.float32),
+        weights=weights.astype(np.float32),
         cosines=np.asarray(cosines, dtype=np.float32),
         escaped=np.ascontiguousarray(escaped),
         pairs=pairs.astype(np.int64),
         pair_texel=(pairs % t).astype(np.int64),
-        taps=(base + idx).astype(np.int64),
-        tap_weights=(wts * pw[:, None]).astype(np.float32),
-        nearest=(d_idx * t + near).astype(np.int64),
+        pair_dir=d_idx.astype(np.int64),
         pair_weights=pw.astype(np.float32),
+        targets=targets.astype(np.int64),
+        target_texel=(targets % t).astype(np.int64),
+        target_dir=(targets // t).astype(np.int64),
+        taps=taps.astype(np.int64),
+        tap_weights=(wts * pw[:, None]).astype(np.float32),
+        nearest=nearest.astype(np.int64),
+        sky=sky.astype(np.int64),
         local_directions=None if local_directions is None else np.asarray(local_directions, np.float32),
         shape=tuple(texture_shape),
     )
@@ -283,6 +309,49 @@ class TransportResult:
         return (self.direct + self.indirect).astype(np.float32)
 
 
+class _Combinations:
+    """Per texel, every (target entry, incident pair) combination, for the specular lobe.
+
+    Parameters
+    ----------
+    target_texel : (K,) int
+        Texel of each target entry.
+    incident_texel : (M,) int
+        Texel of each incident pair.
+    n_texels : int
+    """
+
+    def __init__(self, target_texel: np.ndarray, incident_texel: np.ndarray, n_texels: int):
+        self.t_order, self.t_off = _csr(target_texel, n_texels)
+        self.i_order, self.i_off = _csr(incident_texel, n_texels)
+        self.per_texel = np.diff(self.t_off) * np.diff(self.i_off)
+        self.total = int(self.per_texel.sum())
+        self.n_texels = n_texels
+
+    def chunks(self, size: int):
+        """Yield (target positions, incident positions) arrays of at most ~``size`` combinations."""
+        cum = np.concatenate([[0], np.cumsum(self.per_texel)])
+        start = 0
+        while start < self.n_texels:
+            stop = int(np.searchsorted(cum, cum[start] + size, side="right")) - 1
+            stop = max(stop, start + 1)
+            yield self._expand(start, min(stop, self.n_texels))
+            start = stop
+
+    def _expand(self, a: int, b: int):
+        counts = self.per_texel[a:b]
+        total = int(counts.sum())
+        if total == 0:
+            return np.empty(0, np.int64), np.empty(0, np.int64)
+        texel = np.repeat(np.arange(a, b), counts)
+        first = np.repeat(np.cumsum(counts) - counts, counts)
+        r = np.arange(total) - first
+        n_inc = (self.i_off[texel + 1] - self.i_off[texel])
+        ti = self.t_order[self.t_off[texel] + r // n_inc]
+        ii = self.i_order[self.i_off[texel] + r % n_inc]
+        return ti, ii
+
+
 class Transport:
     """Multi-bounce light transport over one :class:`LookupTable` and micro BRDF.
 
@@ -291,6 +360,8 @@ class Transport:
     table : LookupTable
     brdf : MicroBRDF
         Per-texel micro BRDF (same texel count as the table).
+    cache_bytes : int
+        Memory allowed for caching lobe values between lights and bounces.
     """
 
     def __init__(self, table: LookupTable, brdf: MicroBRDF, *, cache_bytes: int = LOBE_CACHE_BYTES):
@@ -300,58 +371,27 @@ class Transport:
             )
         self.table = table
         self.brdf = brdf.flat()
-        d = table.directions
-        self._gram = (d @ d.T).astype(np.float32)  # G[i,j] = d_i·d_j
-        self._spec_texels = np.nonzero(self.brdf.specular > 0)[0]
-        n = table.n_directions
-        self._lobe_cache = None
-        self._cache_ok = len(self._spec_texels) * n * n * 2 <= cache_bytes
+        self.cache_bytes = int(cache_bytes)
+        self._combos: dict = {}
         self._view_cache: dict = {}
 
-    # ------------------------------------------------------------ primitives
-    def _per_texel_dirs(self) -> np.ndarray:
-        """(N,T,3) directions d_j as seen at each texel."""
+    # ------------------------------------------------------------ directions
+    def _dirs_at(self, dir_idx: np.ndarray, texel: np.ndarray) -> np.ndarray:
+        """(P,3) float32 direction d_i as seen at texel p for index pairs (i, p)."""
         t = self.table
         if t.local_directions is not None:
-            return t.local_directions
-        return np.broadcast_to(t.directions[:, None, :].astype(np.float32), (t.n_directions, t.n_texels, 3))
+            return t.local_directions[dir_idx, texel]
+        return t.directions[dir_idx].astype(np.float32)
 
-    def reflect_toward(self, z: np.ndarray, wo: np.ndarray, *, specular: bool = True) -> np.ndarray:
-        """Σ_j f(p, d_j → ω_o) z_j(p): light arriving along all d_j reflected toward one direction.
-
-        Parameters
-        ----------
-        z : (N,T,3) float
-            Incident radiance times w_j(p) per direction and texel.
-        wo : (3,) float
-            Outgoing direction (the same for all texels).
-        specular : bool
-
-        Returns
-        -------
-        (T,3) float32
-        """
-        t = self.table
-        b = self.brdf
-        n = t.normals
-        wo = np.asarray(wo, dtype=np.float32)
-        ndo = n @ wo  # (T,)
-        above = ndo > 0
-        out = (b.albedo / np.pi) * z.sum(axis=0)
-        if specular and b.has_specular:
-            lobe = self._view_lobe(wo, ndo)
-            out = out + b.specular[:, None] * np.einsum("nt,ntc->tc", lobe, z)
-        out[~above] = 0.0
-        return out.astype(np.float32)
-
+    # ------------------------------------------------------------ primitives
     def gather(self, y: np.ndarray, wo, *, specular: bool = True) -> np.ndarray:
         """One scattering pass: every texel gathers through S_i (bilinear) the
         radiance ``y`` its surroundings send toward it and reflects it toward ``wo``.
 
         Parameters
         ----------
-        y : (N,T,3) float
-            Radiance leaving each texel q toward −d_i.
+        y : (K,3) float
+            Radiance of the target entries (texel q toward −d_i).
         wo : (3,) float
             Outgoing direction.
 
@@ -361,106 +401,148 @@ class Transport:
         """
         return self.reflect_pairs(self.table.primary(y), wo, specular=specular)
 
-    def reflect_pairs(self, z: np.ndarray, wo, *, specular: bool = True) -> np.ndarray:
-        """Like :meth:`reflect_toward` for per-pair incident light z (M,3) → (T,3) float32."""
+    def reflect_pairs(self, z: np.ndarray, wo, *, specular: bool = True, sky: bool = False) -> np.ndarray:
+        """Σ_j f(p, d_j → ω_o) z_j(p) for per-pair incident light z (M,3) → (T,3) float32.
+
+        ``sky`` selects the escaped pairs (:attr:`LookupTable.sky`) instead
+        of the active ones.
+        """
         t = self.table
         b = self.brdf
+        flat = t.sky if sky else t.pairs
+        texel = flat % t.n_texels
         wo = np.asarray(wo, dtype=np.float32)
         ndo = t.normals @ wo  # (T,)
         if specular and b.has_specular:
-            lobe = self._view_lobe(wo, ndo).reshape(-1)[t.pairs]
-            zz = np.concatenate([z, z * (lobe * b.specular[t.pair_texel])[:, None]], axis=1)
-            sums = t.texel_sum(zz)
+            lobe = self._view_lobe(wo, ndo, sky)
+            zz = np.concatenate([z, z * (lobe * b.specular[texel])[:, None]], axis=1)
+            sums = t.texel_sum(zz, texel)
             out = (b.albedo / np.pi) * sums[:, :3] + sums[:, 3:]
         else:
-            out = (b.albedo / np.pi) * t.texel_sum(z)
+            out = (b.albedo / np.pi) * t.texel_sum(z, texel)
         out[ndo <= 0] = 0.0
         return out.astype(np.float32, copy=False)
 
-    def _view_lobe(self, wo: np.ndarray, ndo: np.ndarray) -> np.ndarray:
-        """(N,T) lobe values for incident d_j and one outgoing direction (cached per view)."""
-        key = tuple(np.round(wo.astype(np.float64), 9))
+    def _view_lobe(self, wo: np.ndarray, ndo: np.ndarray, sky: bool) -> np.ndarray:
+        """Lobe (no ks) for each pair's incident direction and one outgoing direction (cached)."""
+        key = (tuple(np.round(wo.astype(np.float64), 9)), sky)
         lobe = self._view_cache.get(key)
         if lobe is None:
             t = self.table
-            djwo = self._per_texel_dirs() @ wo  # (N,T)
-            lobe = self._lobe_values(t.cosines, ndo[None, :], djwo)
+            flat = t.sky if sky else t.pairs
+            texel = flat % t.n_texels
+            d = self._dirs_at(flat // t.n_texels, texel)
+            cos_in = t.cosines.reshape(-1)[flat]
+            lobe = lobe_from_cosines(cos_in, ndo[texel], d @ wo,
+                                     self.brdf.exponent[texel], self.brdf.blinn[texel])
             if len(self._view_cache) >= VIEW_CACHE_SIZE:
                 self._view_cache.pop(next(iter(self._view_cache)))
             self._view_cache[key] = lobe
         return lobe
 
-    def _lobe_values(self, cos_in, cos_out, in_dot_out):
-        """Lobe values (no ks) for arrays whose last axis runs over the texels."""
-        b = self.brdf
-        return lobe_from_cosines(cos_in, cos_out, in_dot_out, b.exponent, b.blinn)
-
-    def scatter(self, z: np.ndarray) -> np.ndarray:
-        """Y[i, q] = Σ_j f(q, d_j → −d_i) z_j(q): reflect toward every −d_i.
+    def scatter_pairs(self, z: np.ndarray, *, sky: bool = False) -> np.ndarray:
+        """Y[i, q] = Σ_j f(q, d_j → −d_i) z_j(q) at the target entries.
 
         Parameters
         ----------
-        z : (N,T,3) float
-            Incident radiance times w_j(q).
+        z : (M,3) float
+            Incident light times w_j(q) of the active pairs (or of the sky
+            pairs when ``sky``).
 
         Returns
         -------
-        (N,T,3) float32
+        (K,3) float32
         """
         t = self.table
         b = self.brdf
+        flat = t.sky if sky else t.pairs
+        texel = flat % t.n_texels
         # The Lambert part leaves q the same way toward every −d_i: whoever
-        # looks up Y[i, q] sees q along d_i, so −d_i is above q's actual
+        # reads Y[i, q] sees q along d_i, so −d_i is above q's actual
         # surface (no test against the shading normal, which would only
         # lose energy on a triangulated surface).
-        diffuse = (b.albedo / np.pi) * z.sum(axis=0)  # (T,3)
-        y = np.broadcast_to(diffuse[None], (t.n_directions, t.n_texels, 3)).astype(np.float32)
+        y = ((b.albedo / np.pi) * t.texel_sum(z, texel))[t.target_texel]
         if not b.has_specular:
-            return y
-        n = t.n_directions
-        spec_texels = self._spec_texels
-        step = max(1, SCATTER_CHUNK_ELEMENTS // (n * n))
-        if self._cache_ok and self._lobe_cache is None:
-            self._lobe_cache = np.empty((len(spec_texels), n, n), dtype=np.float16)
-            self._cached_upto = 0
-        for s in range(0, len(spec_texels), step):
-            q = spec_texels[s:s + step]
-            lobe = self._scatter_lobe(s, q)  # lobe[c, i, j]: incident d_j, outgoing −d_i
-            ys = np.matmul(lobe, z[:, q, :].transpose(1, 0, 2))  # (c,N,3)
-            y[:, q, :] += (b.specular[q][:, None, None] * ys).transpose(1, 0, 2)
-        return y
+            return y.astype(np.float32, copy=False)
+        combos, cache = self._combinations(sky)
+        spec = np.zeros((len(t.targets), 3), np.float64)
+        for ti, ii, lobe in self._combination_lobes(combos, cache, flat, texel):
+            w = lobe * b.specular[t.target_texel[ti]]
+            for c in range(3):
+                spec[:, c] += np.bincount(ti, weights=w * z[ii, c], minlength=len(t.targets))
+        return (y + spec).astype(np.float32)
 
-    def scatter_pairs(self, z: np.ndarray) -> np.ndarray:
-        """:meth:`scatter` for per-pair incident light z (M,3) → (N,T,3) float32."""
+    def _combinations(self, sky: bool):
+        key = "sky" if sky else "active"
+        if key not in self._combos:
+            t = self.table
+            flat = t.sky if sky else t.pairs
+            combos = _Combinations(t.target_texel, flat % t.n_texels, t.n_texels)
+            cache = [] if combos.total * 12 <= self.cache_bytes else None
+            self._combos[key] = (combos, cache)
+        return self._combos[key]
+
+    def _combination_lobes(self, combos: _Combinations, cache, flat, texel):
+        """Yield (target positions, incident positions, lobe values) chunk by chunk."""
+        if cache:
+            yield from cache
+            return
         t = self.table
         b = self.brdf
-        if not b.has_specular:
-            diffuse = (b.albedo / np.pi) * t.texel_sum(z)
-            return np.broadcast_to(diffuse[None], (t.n_directions, t.n_texels, 3))
-        return self.scatter(t.dense(z))
+        for ti, ii in combos.chunks(COMBINATION_CHUNK):
+            if len(ti) == 0:
+                continue
+            q = t.target_texel[ti]
+            d_in = self._dirs_at(flat[ii] // t.n_texels, q)  # incident d_j at q
+            d_out = -self._dirs_at(t.target_dir[ti], q)  # outgoing −d_i
+            n = t.normals[q]
+            lobe = lobe_from_cosines(np.einsum("pc,pc->p", n, d_in), np.einsum("pc,pc->p", n, d_out),
+                                     np.einsum("pc,pc->p", d_in, d_out), b.exponent[q], b.blinn[q])
+            item = (ti.astype(np.int32), ii.astype(np.int32), lobe)
+            if cache is not None:
+                cache.append(item)
+            yield item
 
-    def _scatter_lobe(self, start: int, q: np.ndarray) -> np.ndarray:
-        """(c,N,N) float32 lobe of texels ``q`` (positions start… in the specular list) for all pairs."""
-        cache = self._lobe_cache
-        if cache is not None and start + len(q) <= self._cached_upto:
-            return cache[start:start + len(q)].astype(np.float32)
+    def sun(self, light, irradiance=(1.0, 1.0, 1.0), light_visibility=None) -> np.ndarray:
+        """Y_0 from a distant light: f(q, l → −d_i) ⟨n_q, l⟩⁺ V(q, l) E at the targets → (K,3) float32."""
+        t = self.table
+        l = _unit(light, "light")
+        e = np.broadcast_to(np.asarray(irradiance, dtype=np.float32), (3,))
+        vis_l = np.ones(t.n_texels, np.float32) if light_visibility is None else \
+            np.asarray(light_visibility, dtype=np.float32).reshape(t.n_texels)
+        e_q = (np.clip(t.normals @ l.astype(np.float32), 0.0, None) * vis_l)[:, None] * e[None]
+        return self.reflect_light(l) * e_q[t.target_texel]
+
+    def reflect_light(self, l: np.ndarray, *, check_outgoing: bool = False) -> np.ndarray:
+        """f(q, l → −d_i) at the target entries → (K,3) float32 (no outgoing test, see scatter_pairs)."""
         t = self.table
         b = self.brdf
-        ci = t.cosines[:, q].T  # (c,N) n·d_j  (incident)
-        co = -ci  # n·(−d_i)  (outgoing), same texel
-        if t.local_directions is None:
-            g = -self._gram[None]  # d_j·(−d_i), the same at every texel
-        else:
-            dq = t.local_directions[:, q, :].transpose(1, 0, 2)  # (c,N,3)
-            g = -np.einsum("cix,cjx->cij", dq, dq)
-        lobe = lobe_from_cosines(
-            ci[:, None, :], co[:, :, None], g,
-            b.exponent[q][:, None, None], b.blinn[q][:, None, None],
-        )
-        if cache is not None and start == self._cached_upto:
-            cache[start:start + len(q)] = lobe
-            self._cached_upto = start + len(q)
-        return lobe
+        q = t.target_texel
+        n = t.normals[q]
+        wo = -self._dirs_at(t.target_dir, q)
+        lf = l.astype(np.float32)
+        ndl = n @ lf
+        ndo = np.einsum("pc,pc->p", n, wo)
+        above = (ndl > 0) & ((ndo > 0) | (not check_outgoing))
+        out = np.where(above[:, None], (b.albedo / np.pi)[q], 0.0).astype(np.float32)
+        if b.has_specular:
+            lobe = lobe_from_cosines(ndl, ndo, wo @ lf, b.exponent[q], b.blinn[q])
+            out += (b.specular[q] * lobe)[:, None]
+        return out
+
+    def _reflect_light_toward(self, l: np.ndarray, wo: np.ndarray) -> np.ndarray:
+        """f(p, l → ω_o) for every texel and one outgoing direction → (T,3) float32."""
+        t = self.table
+        b = self.brdf
+        lf = l.astype(np.float32)
+        wo = np.asarray(wo, dtype=np.float32)
+        ndl = t.normals @ lf
+        ndo = t.normals @ wo
+        out = np.where(((ndl > 0) & (ndo > 0))[:, None], b.albedo / np.pi, 0.0).astype(np.float32)
+        if b.has_specular:
+            lobe = lobe_from_cosines(ndl, ndo, np.float32(wo @ lf), b.exponent, b.blinn)
+            out += (b.specular * lobe)[:, None]
+        return out
 
     # ----------------------------------------------------------------- paths
     def run(
@@ -489,7 +571,7 @@ class Transport:
             RGB irradiance of the light on a surface facing it.
         light_visibility : (H,W) or (T,) float, optional
             V(q, l) in [0, 1] (shadows); all lit if omitted.
-        environment : (3,) or (N,3) float, optional
+        environment : float or (3,) or (N,3) float, optional
             Radiance arriving along escaped rays (constant, or per direction).
         views : sequence of (3,) float, optional
             Several view directions at once (the light transport is shared);
@@ -501,26 +583,23 @@ class Transport:
         TransportResult, or list of them when ``views`` is given.
         """
         t = self.table
-        b = self.brdf
         if bounces < 0:
             raise InputError("bounces must be >= 0")
         l = _unit(light, "light")
         e = np.broadcast_to(np.asarray(irradiance, dtype=np.float32), (3,))
         vis_l = np.ones(t.n_texels, np.float32) if light_visibility is None else \
             np.asarray(light_visibility, dtype=np.float32).reshape(t.n_texels)
-        n = t.normals
-        cos_l = np.clip(n @ l.astype(np.float32), 0.0, None)
+        cos_l = np.clip(t.normals @ l.astype(np.float32), 0.0, None)
         e_q = (cos_l * vis_l)[:, None] * e[None]  # (T,3) irradiance at each texel
-        dirs = self._per_texel_dirs()
         # Y_0[i, q]: sun light reflected at q toward −d_i.
-        y = self._reflect_light(l, -dirs, check_outgoing=False) * e_q[None]
+        y = self.reflect_light(l) * e_q[t.target_texel]
         z_env = None
         if environment is not None:
             env = np.asarray(environment, dtype=np.float32)
             if env.ndim <= 1:
                 env = np.broadcast_to(np.broadcast_to(env, (3,)), (t.n_directions, 3))
-            z_env = np.where(t.escaped[..., None], t.weights[..., None] * env[:, None, :], 0.0).astype(np.float32)
-            y = y + self.scatter(z_env)
+            z_env = t.weights.reshape(-1)[t.sky][:, None] * env[t.sky // t.n_texels]
+            y = y + self.scatter_pairs(z_env, sky=True)
         report(progress, 0.05, "direct light")
         # Y_k for k = 1 .. bounces-1 (internal bounces: nearest lookups).
         ys = [y]
@@ -533,9 +612,9 @@ class Transport:
         results = []
         for v in view_list:
             vv = _unit(v, "view")
-            direct = self._reflect_light(l, vv[None, None, :])[0] * e_q
+            direct = self._reflect_light_toward(l, vv) * e_q
             if z_env is not None:
-                direct = direct + self.reflect_toward(z_env, vv)
+                direct = direct + self.reflect_pairs(z_env, vv, sky=True)
             bl = tuple(self.reflect_pairs(z, vv).reshape(t.shape + (3,)) for z in zb)
             results.append(TransportResult(
                 direct=direct.reshape(t.shape + (3,)).astype(np.float32),
@@ -543,25 +622,6 @@ class Transport:
             ))
         report(progress, 1.0, "transport done")
         return results[0] if views is None else results
-
-    def _reflect_light(self, l: np.ndarray, wo: np.ndarray, check_outgoing: bool = True) -> np.ndarray:
-        """f(q, l → ω_o) for outgoing directions wo (K,T,3) or (1,1,3) → (K,T,3) float32."""
-        t = self.table
-        b = self.brdf
-        n = t.normals.astype(np.float32)
-        wo = np.asarray(wo, dtype=np.float32)
-        k = wo.shape[0]
-        wo = np.broadcast_to(wo, (k, t.n_texels, 3))
-        ndl = n @ l.astype(np.float32)  # (T,)
-        ndo = np.einsum("ktc,tc->kt", wo, n)
-        # As in scatter(): no outgoing test for light sent to other surface points.
-        above = (ndl[None] > 0) & ((ndo > 0) | (not check_outgoing))
-        out = np.where(above[..., None], (b.albedo / np.pi)[None], 0.0).astype(np.float32)
-        if b.has_specular:
-            ldo = wo @ l.astype(np.float32)  # (K,T)
-            lobe = self._lobe_values(np.broadcast_to(ndl[None], ndo.shape), ndo, ldo)
-            out = out + (b.specular[None] * lobe)[..., None]
-        return out
 
 
 def _unit(v, what: str) -> np.ndarray:

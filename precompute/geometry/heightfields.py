@@ -47,6 +47,7 @@ from typing import Callable, Optional
 
 import numpy as np
 
+from ..images import _one_line
 from ..errors import InputError
 
 __all__ = [
@@ -1276,7 +1277,7 @@ def _open_image(path: str):
         raise InputError(f"{path}: no such image file")
     inp = oiio.ImageInput.open(path)
     if inp is None:
-        raise InputError(f"{path}: cannot read the image: {oiio.geterror() or 'unknown format'}")
+        raise InputError(f"{path}: cannot read the image: {_one_line(oiio.geterror()) or 'unknown format'}")
     return oiio, inp
 
 
@@ -1351,7 +1352,7 @@ def from_image(path, extent, *, height_scale=ImageParams.height_scale, periodic=
             raise InputError(f"{path}: has {c} channel{'s' if c != 1 else ''}, channel {channel} does not exist")
         data = inp.read_image(0, 0, channel, channel + 1, spec.format)  # native type, so ints normalize exactly
         if data is None:
-            raise InputError(f"{path}: cannot read the pixels: {inp.geterror() or oiio.geterror()}")
+            raise InputError(f"{path}: cannot read the pixels: {_one_line(inp.geterror() or oiio.geterror())}")
     finally:
         inp.close()
     data = np.asarray(data).reshape(h, w)

@@ -327,6 +327,8 @@ def bad_images(tmp_path):
     ("good", ("--directions", 5), ("above the base plane",)),  # 2 upper directions: no ellipses
     ("good", ("--max-memory", 0.001), ("needs about", "MiB", "--max-memory")),
     ("good", ("--height-scale", 0), ("height_scale",)),
+    ("good", ("--threads", -2), ("threads",)),
+    ("good", ("--threads", 0), ("threads",)),
 ])
 def test_bad_heightfield_inputs_give_one_error_line(bad_images, tmp_path, case, extra, expect):
     out = tmp_path / "out.loom"
