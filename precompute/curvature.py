@@ -37,17 +37,17 @@ from .progress import Progress, report, scaled
 from .shadows import ShadowEllipses, fit_ellipses, upper_directions
 
 
-def _bend(delta_x, delta_y, kappa, axis):
-    """Bent base coordinate along one axis and the sin/cos of its rotation."""
-    k = kappa
-    d = delta_x if axis == 0 else delta_y
-    if abs(k) < 1e-12:
-        return d, np.zeros_like(d), np.zeros_like(d), np.ones_like(d)
-    th = k * d
-    return np.sin(th) / k, -(1.0 - np.cos(th)) / k, np.sin(th), np.cos(th)
+def _bend(offset: np.ndarray, kappa: float):
+    """Bent base coordinate, its drop, and the sin/cos of the base rotation along one axis."""
+    if abs(kappa) < 1e-12:
+        zero = np.zeros_like(offset)
+        return offset, zero, zero, np.ones_like(offset)
+    th = np.float32(kappa) * offset
+    s, c = np.sin(th), np.cos(th)
+    return s / np.float32(kappa), (c - 1.0) / np.float32(kappa), s, c
 
 
-def bent_directions(vis, kappa) -> np.ndarray:
+def bent_directions(vis, kappa, indices=None) -> np.ndarray:
     """Per-texel directions d'_i(p) when the base is bent by ``kappa``.
 
     Parameters
@@ -55,28 +55,38 @@ def bent_directions(vis, kappa) -> np.ndarray:
     vis : HeightfieldVisibility
     kappa : (2,) float
         Curvatures (κ_x, κ_y) in 1/scene unit.
+    indices : (K,) int, optional
+        Only these directions (default all N).
 
     Returns
     -------
-    (N,H,W,3) float64 unit vectors; equal to the set's directions for κ = 0.
+    (K,H,W,3) float32 unit vectors; equal to the set's directions for κ = 0.
     """
     kx, ky = (float(k) for k in np.broadcast_to(np.asarray(kappa, dtype=np.float64), (2,)))
     if not (np.isfinite(kx) and np.isfinite(ky)):
         raise InputError("curvature must be finite")
-    d = vis.directions[:, None, None, :]
-    t = vis.distance.astype(np.float64)[..., None]
-    off = t * d  # (N,H,W,3) flat-base offset p → q
-    hp = vis.height[None]
-    hq = hp + off[..., 2]
-    bx, zx, sx, cx = _bend(off[..., 0], off[..., 1], kx, 0)
-    by, zy, sy, cy = _bend(off[..., 0], off[..., 1], ky, 1)
-    nrm = np.stack([sx, sy, cx * cy], axis=-1)
-    nrm /= np.linalg.norm(nrm, axis=-1, keepdims=True)
-    q = np.stack([bx, by, zx + zy], axis=-1) + hq[..., None] * nrm
-    v = q - np.stack([np.zeros_like(hp), np.zeros_like(hp), hp], axis=-1)
-    length = np.linalg.norm(v, axis=-1, keepdims=True)
+    idx = np.arange(len(vis.directions)) if indices is None else np.asarray(indices)
+    d = vis.directions[idx].astype(np.float32)
+    t = vis.distance[idx]  # (K,H,W) float32
+    # Flat-base offset p → q.
+    ox = t * d[:, 0, None, None]
+    oy = t * d[:, 1, None, None]
+    oz = t * d[:, 2, None, None]
+    hp = vis.height.astype(np.float32)[None]
+    hq = hp + oz
+    bx, zx, sx, cx = _bend(ox, kx)
+    by, zy, sy, cy = _bend(oy, ky)
+    nz = cx * cy
+    inv = 1.0 / np.sqrt(sx * sx + sy * sy + nz * nz)
+    vx = bx + hq * sx * inv
+    vy = by + hq * sy * inv
+    vz = zx + zy + hq * nz * inv - hp
+    length = np.sqrt(vx * vx + vy * vy + vz * vz)
+    ok = length > 1e-12
+    inv_len = np.where(ok, 1.0 / np.where(ok, length, 1.0), 0.0)
+    out = np.stack([vx * inv_len, vy * inv_len, vz * inv_len], axis=-1)
     # Rays blocked at their own texel (distance 0) keep their direction.
-    out = np.where(length > 1e-12, v / np.maximum(length, 1e-300), d)
+    out[~ok] = np.broadcast_to(d[:, None, None, :], out.shape)[~ok]
     return out
 
 
@@ -106,7 +116,7 @@ def importance_weights(vis, kappa, direction_set=None) -> tuple[np.ndarray, floa
         dset = dirmod.from_vectors(vis.directions)
     n = len(vis.directions)
     rows, cols = vis.shape
-    moved = bent_directions(vis, kappa).reshape(n, rows * cols, 3).transpose(1, 0, 2)  # (T,N,3)
+    moved = bent_directions(vis, kappa).astype(np.float64).reshape(n, rows * cols, 3).transpose(1, 0, 2)  # (T,N,3)
     base = dset.fan_areas()
     f = np.asarray(dset.faces)
     # Hemisphere sets list horizon triangles with a repeated (folded) index; skip those.
@@ -124,7 +134,7 @@ def importance_weights(vis, kappa, direction_set=None) -> tuple[np.ndarray, floa
 def _ellipse_params(vis, kappa, up, lit) -> np.ndarray:
     """Ellipse parameters (T,6) fitted on the bent directions of the upper set."""
     rows, cols = vis.shape
-    moved = bent_directions(vis, kappa)[up].reshape(len(up), rows * cols, 3)
+    moved = bent_directions(vis, kappa, up).reshape(len(up), rows * cols, 3)
     pts = moved[..., :2].transpose(1, 0, 2)  # (T,K,2)
     c, a, r = fit_ellipses(pts, lit)
     return np.concatenate([c, a, r], axis=1).astype(np.float64)

@@ -18,9 +18,9 @@ def vis():
 
 def test_zero_curvature_changes_nothing(vis):
     moved = curvature.bent_directions(vis, (0.0, 0.0))
-    assert np.allclose(moved, vis.directions[:, None, None, :], atol=1e-9)
+    assert np.allclose(moved, vis.directions[:, None, None, :], atol=1e-6)  # float32
     w, folded = curvature.importance_weights(vis, (0.0, 0.0))
-    assert np.allclose(w, 1.0, atol=1e-9)
+    assert np.allclose(w, 1.0, atol=1e-5)
     assert folded == 0.0
 
 
@@ -35,7 +35,7 @@ def test_bending_follows_a_cylinder_exactly():
     s = vis.distance[0]
     ok = s > 0
     angle = -np.arcsin(moved[..., 2][ok])
-    assert np.allclose(angle, k * s[ok] / 2, atol=1e-9)
+    assert np.allclose(angle, k * s[ok] / 2, atol=1e-5)
 
 
 def test_importance_weights_keep_the_sphere_whole(vis):
@@ -44,7 +44,7 @@ def test_importance_weights_keep_the_sphere_whole(vis):
     total = np.einsum("n,nhw->hw", base, w)
     assert folded < 0.01
     # Without fold-overs the moved triangulation still covers the sphere once.
-    assert np.median(np.abs(total - 4 * np.pi)) < 1e-6
+    assert np.median(np.abs(total - 4 * np.pi)) < 1e-4
     assert (w >= 0).all()
 
 
