@@ -80,7 +80,8 @@ def bent_directions(vis, kappa, indices=None) -> np.ndarray:
     inv = 1.0 / np.sqrt(sx * sx + sy * sy + nz * nz)
     vx = bx + hq * sx * inv
     vy = by + hq * sy * inv
-    vz = zx + zy + hq * nz * inv - hp
+    # hq·n_z − hp written without the cancellation of two nearly equal heights.
+    vz = zx + zy + oz * nz * inv + hp * (nz * inv - 1.0)
     length = np.sqrt(vx * vx + vy * vy + vz * vz)
     ok = length > 1e-12
     inv_len = np.where(ok, 1.0 / np.where(ok, length, 1.0), 0.0)
