@@ -22,7 +22,6 @@ import json
 import resource
 import sys
 import time
-import tracemalloc
 
 import numpy as np
 
@@ -93,7 +92,6 @@ def table_6_1(repeat: int) -> list:
     for name, fname in WORKLOADS:
         p, tile = _tile(fname)
         h, e = tile.height, np.asarray(tile.extent)
-        tracemalloc.start()
         t_si, vis = _best(lambda: visibility.heightfield(h, e, dset, tile.periodic), repeat)
         t_sh, _ = _best(lambda: shadows.ellipses(vis), repeat)
         brdf = microbrdf.from_materials(tile.material, p.materials)
@@ -102,14 +100,11 @@ def table_6_1(repeat: int) -> list:
         y0 = tr.sun(light, light_visibility=lv)
         scattering_pass(tr, y0, view)  # warm the per-view lobe cache, as a renderer would
         t_pass, _ = _best(lambda: scattering_pass(tr, y0, view), repeat)
-        _, peak = tracemalloc.get_traced_memory()
-        tracemalloc.stop()
         th = THESIS_6_1[name]
         rows.append({
             "workload": name, "resolution": list(h.shape), "directions": len(dset),
             "si_s": t_si, "shadows_s": t_sh, "pass_s": t_pass,
             "thesis_si_s": th[0], "thesis_shadows_s": th[1], "thesis_pass_s": th[2],
-            "numpy_peak_bytes": peak,
         })
     return rows
 
@@ -141,13 +136,13 @@ def print_heightfield(res: dict, out=sys.stdout) -> None:
           f"ratio {t['ratio']:.2f}x (target >= 1.5x)", file=out)
     print("", file=out)
     print("thesis Table 6.1 workloads, 128 hemisphere directions (seconds; thesis in brackets)", file=out)
-    print(f"  {'workload':<10} {'size':>9} {'S_i':>16} {'shadows':>16} {'scattering pass':>18} {'numpy peak':>11}",
+    print(f"  {'workload':<10} {'size':>9} {'S_i':>16} {'shadows':>16} {'scattering pass':>18}",
           file=out)
     for r in res["table_6_1"]:
         size = f"{r['resolution'][0]}x{r['resolution'][1]}"
         print(f"  {r['workload']:<10} {size:>9} {r['si_s']:7.3f} [{r['thesis_si_s']:6.2f}] "
               f"{r['shadows_s']:7.3f} [{r['thesis_shadows_s']:6.2f}] "
-              f"{r['pass_s']:9.4f} [{r['thesis_pass_s']:6.2f}] {r['numpy_peak_bytes'] / 2**20:8.1f} MiB", file=out)
+              f"{r['pass_s']:9.4f} [{r['thesis_pass_s']:6.2f}]", file=out)
     w = next(r for r in res["table_6_1"] if r["workload"] == "weave")
     print(f"  weave speed-up over the thesis: S_i {w['thesis_si_s'] / w['si_s']:.0f}x, "
           f"shadows {w['thesis_shadows_s'] / w['shadows_s']:.0f}x, pass {w['thesis_pass_s'] / w['pass_s']:.0f}x",

@@ -232,6 +232,101 @@ class TileScene:
                     report(progress, done / n, "tracing rays")
         return RayHits(hit, dist, pos, face, bary, reent)
 
+    def trace_direction(self, origins: np.ndarray, direction, max_reentries: Optional[int] = None):
+        """Trace rays that share one direction (the visibility textures' case), single-threaded.
+
+        The same re-entry logic as :meth:`trace`, with the per-ray direction
+        arithmetic folded into scalars; run several of these in threads.
+
+        Parameters
+        ----------
+        origins : (R,3) float32
+            Ray origins.
+        direction : (3,) float
+            The common unit direction.
+        max_reentries : int, optional
+
+        Returns
+        -------
+        hit : (R,) bool
+        distance : (R,) float32
+            Distance to the hit, or to where the ray left the slab (0 if it
+            ran out of re-entries).
+        hit_xy : (H,2) float64
+            Tile-space x/y of the hits (``hit`` order), wrapped into the base period.
+        """
+        d = np.asarray(direction, dtype=np.float64)
+        if max_reentries is None:
+            max_reentries = self._default_reentries(d[None])
+        o = np.asarray(origins, dtype=np.float32)
+        n = len(o)
+        hit = np.zeros(n, dtype=bool)
+        dist = np.zeros(n, dtype=np.float32)
+        xy = np.zeros((n, 2), dtype=np.float64)
+        zlo, zhi = self.z_range
+        # Which face of the block / slab each axis leaves through, and 1/d.
+        bound = [self.box_hi[0] if d[0] > 0 else self.box_lo[0],
+                 self.box_hi[1] if d[1] > 0 else self.box_lo[1],
+                 zhi if d[2] > 0 else zlo]
+        inv = [1.0 / c if c != 0 else 0.0 for c in d]
+        d32 = d.astype(np.float32)
+        width = self.replicas * self.period if self.periodic else None
+        idx = None  # None: all rays, the first leg avoids index copies
+        p = o
+        travelled = None
+        for leg in range(max_reentries + 1):
+            m = len(p)
+            if m == 0:
+                break
+            t_ax = [np.maximum((np.float32(bound[a]) - p[:, a]) * np.float32(inv[a]), 0.0) if d[a] != 0
+                    else None for a in range(3)]
+            if t_ax[0] is None and t_ax[1] is None:
+                t_side = np.full(m, np.inf, np.float32)
+            elif t_ax[0] is None or t_ax[1] is None:
+                t_side = t_ax[0] if t_ax[1] is None else t_ax[1]
+            else:
+                t_side = np.minimum(t_ax[0], t_ax[1])
+            t_z = t_ax[2] if t_ax[2] is not None else np.full(m, np.inf, np.float32)
+            t_end = np.minimum(np.minimum(t_side, t_z), np.float32(3.0e38))
+            res = self._scene.run(np.ascontiguousarray(p), np.broadcast_to(d32, (m, 3)).copy(),
+                                  dists=t_end, output=1)
+            got = res["primID"] >= 0
+            ids = np.arange(n) if idx is None else idx
+            tl = res["tfar"]
+            if got.any():
+                gi = ids[got]
+                hit[gi] = True
+                tt = tl[got]
+                dist[gi] = tt if travelled is None else travelled[got] + tt
+                xy[gi] = p[got, :2].astype(np.float64) + tt[:, None].astype(np.float64) * d[None, :2]
+            miss = ~got
+            leave_z = miss & (t_z <= t_side)
+            if leave_z.any():
+                ei = ids[leave_z]
+                dist[ei] = t_z[leave_z] if travelled is None else travelled[leave_z] + t_z[leave_z]
+            wrap = miss & (t_z > t_side)
+            if not self.periodic:
+                if wrap.any():
+                    wi = ids[wrap]
+                    dist[wi] = t_side[wrap] if travelled is None else travelled[wrap] + t_side[wrap]
+                break
+            if not wrap.any() or leg == max_reentries:
+                break
+            tw = t_side[wrap]
+            q = p[wrap] + tw[:, None] * d32[None]
+            tol = np.float32(1e-6 * float(width.max()))
+            for a in (0, 1):
+                if d[a] > 0:
+                    q[q[:, a] >= np.float32(self.box_hi[a]) - tol, a] -= np.float32(width[a])
+                elif d[a] < 0:
+                    q[q[:, a] <= np.float32(self.box_lo[a]) + tol, a] += np.float32(width[a])
+            travelled = tw if travelled is None else travelled[wrap] + tw
+            idx = ids[wrap]
+            p = q
+        if self.periodic and hit.any():
+            xy[hit] = self.origin + np.mod(xy[hit] - self.origin, self.period)
+        return hit, dist, xy[hit]
+
     def _default_reentries(self, d: np.ndarray) -> int:
         if not self.periodic:
             return 0

@@ -282,6 +282,7 @@ def heightfield(
     own_uv = texel_uv(rows, cols).reshape(-1, 2).astype(np.float32)
     flat_normals = normals.reshape(-1, 3)
     max_reentries = scene._default_reentries(d)
+    origins32 = origins.astype(np.float32)
 
     def one_direction(k: int) -> None:
         # Rays below a texel's tangent plane run straight into its own
@@ -293,11 +294,9 @@ def heightfield(
         distance[k] = 0.0
         if len(up) == 0:
             return
-        res = scene.trace(origins[up], np.broadcast_to(d[k], (len(up), 3)),
-                          max_reentries=max_reentries, threads=1)
+        hit, dist, hit_xy = scene.trace_direction(origins32[up], d[k], max_reentries)
         uv32 = np.full((len(up), 2), np.nan, dtype=np.float32)
-        hit = res.hit
-        uv = res.position[hit, :2] / e  # only hits: arithmetic on NaN is slow
+        uv = hit_xy / e
         if periodic:
             uv = np.mod(uv, 1.0)
         uvh = uv.astype(np.float32)
@@ -305,8 +304,6 @@ def heightfield(
         uv32[hit] = uvh
         hit_uv[k, up] = uv32
         escaped[k, up] = ~hit
-        dist = res.distance
-        dist[~np.isfinite(dist)] = 0.0
         distance[k, up] = dist
 
     # One task per direction, traced by a thread pool (embreex releases the GIL).
