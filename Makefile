@@ -53,6 +53,7 @@ test-addon: venv
 	$(PY) -m pytest tests/addon
 
 demo: venv
+	mkdir -p $(dir $(DEMO))
 	$(PY) -m precompute bake $(PRESET) --out $(DEMO) --force --contact-sheet $(DEMO:.loom=-contact.png)
 
 bench: venv

@@ -212,8 +212,8 @@ class LOOMLIGHT_OT_bake_heightfield(jobs.JobOperatorMixin, bpy.types.Operator):
     )
     directions: IntProperty(
         name="Directions",
-        description="Number of sampled directions on the hemisphere",
-        default=128, min=3,
+        description="Number of sampled directions over the sphere (half of them above the surface)",
+        default=128, min=8,
     )
     bounces: IntProperty(
         name="Bounces",

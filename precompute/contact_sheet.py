@@ -20,6 +20,7 @@ PANEL = 160
 LABEL = 30
 PAD = 8
 COLUMNS = 5
+BACKGROUND = 0.12
 
 
 def _srgb(x: np.ndarray) -> np.ndarray:
@@ -42,7 +43,8 @@ def _panel_image(img: np.ndarray) -> np.ndarray:
     s = PANEL / max(h, w)
     rows = np.minimum((np.arange(int(h * s)) / s).astype(int), h - 1)
     cols = np.minimum((np.arange(int(w * s)) / s).astype(int), w - 1)
-    out = np.zeros((PANEL, PANEL, 3), np.float32)
+    # Unused panel area (non-square tiles) keeps the sheet's background.
+    out = np.full((PANEL, PANEL, 3), BACKGROUND, np.float32)
     big = img[rows][:, cols][::-1]
     out[: big.shape[0], : big.shape[1]] = big
     return out
@@ -96,7 +98,7 @@ def write(bundle_path, png_path) -> Path:
     cw = PANEL + 2 * PAD
     ch = PANEL + LABEL + 2 * PAD
     title_h = 36
-    canvas = np.full((title_h + rows * ch, cols * cw, 3), 0.12, np.float32)
+    canvas = np.full((title_h + rows * ch, cols * cw, 3), BACKGROUND, np.float32)
     for n, (_, img) in enumerate(items):
         r, c = divmod(n, cols)
         y0 = title_h + r * ch + LABEL + PAD

@@ -135,8 +135,11 @@ def importance_weights(vis, kappa, direction_set=None) -> tuple[np.ndarray, floa
 def _ellipse_params(vis, kappa, up, lit) -> np.ndarray:
     """Ellipse parameters (T,6) fitted on the bent directions of the upper set."""
     rows, cols = vis.shape
-    moved = bent_directions(vis, kappa, up).reshape(len(up), rows * cols, 3)
-    pts = moved[..., :2].transpose(1, 0, 2)  # (T,K,2)
+    if not np.any(np.asarray(kappa, dtype=np.float64)):
+        pts = vis.directions[up, :2]  # flat base: the shared directions, as shadows.ellipses
+    else:
+        moved = bent_directions(vis, kappa, up).reshape(len(up), rows * cols, 3)
+        pts = moved[..., :2].transpose(1, 0, 2)  # (T,K,2)
     c, a, r = fit_ellipses(pts, lit)
     return np.concatenate([c, a, r], axis=1).astype(np.float64)
 

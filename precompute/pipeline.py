@@ -99,7 +99,9 @@ def estimate_memory(rows: int, cols: int, n_directions: int, products: Sequence[
     Per (direction, texel) pair: the visibility textures keep 13 B; building
     the lookup table needs about 150 B transiently and keeps 45 B; the
     transport keeps 24 B per bounce; the curvature model's bent directions
-    need about 120 B transiently. Fixed: ray batches and scatter chunks.
+    need about 120 B transiently. Fixed: the libraries and work batches.
+    Measured on the default 128² weave (128 directions, 2 bounces): estimate
+    542 MiB, peak RSS 411 MiB.
     """
     pairs = rows * cols * n_directions
     resident = 13 * pairs
@@ -108,7 +110,8 @@ def estimate_memory(rows: int, cols: int, n_directions: int, products: Sequence[
         stages.append(140 * pairs)
     if "illumination" in products or "brdf" in products:
         stages.append(150 * pairs + 24 * max(1, bounces) * pairs)
-    fixed = 300 * 2**20 + (120 * 2**20 if specular else 0)
+    # Interpreter, numpy, Embree and OpenImageIO (~60 MiB measured) plus batches.
+    fixed = 100 * 2**20 + (20 * 2**20 if specular else 0)
     return int(resident + max(stages) + fixed)
 
 

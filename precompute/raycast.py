@@ -262,7 +262,7 @@ class TileScene:
         n = len(o)
         hit = np.zeros(n, dtype=bool)
         dist = np.zeros(n, dtype=np.float32)
-        xy = np.zeros((n, 2), dtype=np.float64)
+        xy = np.zeros((n, 2), dtype=np.float32)
         zlo, zhi = self.z_range
         # Which face of the block / slab each axis leaves through, and 1/d.
         bound = [self.box_hi[0] if d[0] > 0 else self.box_lo[0],
@@ -291,24 +291,30 @@ class TileScene:
             res = self._scene.run(np.ascontiguousarray(p), np.broadcast_to(d32, (m, 3)).copy(),
                                   dists=t_end, output=1)
             got = res["primID"] >= 0
-            ids = np.arange(n) if idx is None else idx
             tl = res["tfar"]
-            if got.any():
-                gi = ids[got]
-                hit[gi] = True
-                tt = tl[got]
-                dist[gi] = tt if travelled is None else travelled[got] + tt
-                xy[gi] = p[got, :2].astype(np.float64) + tt[:, None].astype(np.float64) * d[None, :2]
             miss = ~got
             leave_z = miss & (t_z <= t_side)
-            if leave_z.any():
-                ei = ids[leave_z]
-                dist[ei] = t_z[leave_z] if travelled is None else travelled[leave_z] + t_z[leave_z]
+            if idx is None:
+                # First leg, all rays: whole-array writes, no index lists.
+                ids = None
+                hit = got
+                dist = np.where(got, tl, np.where(leave_z, t_z, np.float32(0.0)))
+                xy[got] = p[got, :2] + tl[got, None] * d32[None, :2]
+            else:
+                ids = idx
+                if got.any():
+                    gi = ids[got]
+                    hit[gi] = True
+                    tt = tl[got]
+                    dist[gi] = travelled[got] + tt
+                    xy[gi] = p[got, :2] + tt[:, None] * d32[None, :2]
+                if leave_z.any():
+                    ei = ids[leave_z]
+                    dist[ei] = travelled[leave_z] + t_z[leave_z]
             wrap = miss & (t_z > t_side)
             if not self.periodic:
-                if wrap.any():
-                    wi = ids[wrap]
-                    dist[wi] = t_side[wrap] if travelled is None else travelled[wrap] + t_side[wrap]
+                # An isolated tile: leaving the box is escaping it (single leg).
+                dist[wrap] = t_side[wrap]
                 break
             if not wrap.any() or leg == max_reentries:
                 break
@@ -321,11 +327,12 @@ class TileScene:
                 elif d[a] < 0:
                     q[q[:, a] <= np.float32(self.box_lo[a]) + tol, a] += np.float32(width[a])
             travelled = tw if travelled is None else travelled[wrap] + tw
-            idx = ids[wrap]
+            idx = np.flatnonzero(wrap) if ids is None else ids[wrap]
             p = q
-        if self.periodic and hit.any():
-            xy[hit] = self.origin + np.mod(xy[hit] - self.origin, self.period)
-        return hit, dist, xy[hit]
+        out = xy[hit].astype(np.float64)
+        if self.periodic and len(out):
+            out = self.origin + np.mod(out - self.origin, self.period)
+        return hit, dist.astype(np.float32, copy=False), out
 
     def _default_reentries(self, d: np.ndarray) -> int:
         if not self.periodic:

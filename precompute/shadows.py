@@ -228,20 +228,59 @@ def _fit_init(points, lit):
     return mean, axis, radii, cnt
 
 
-def _score(lx2, ly2, lit_w, r1, r2):
-    """Lit inside minus shadowed inside, per texel; lx2/ly2 (T,K) squared ellipse-frame coords."""
-    inside = (lx2 / (r1[:, None] ** 2) + ly2 / (r2[:, None] ** 2)) <= 1.0
-    return np.einsum("tk,tk->t", inside.astype(np.float32), lit_w)
+def _best_radius(q_axis: np.ndarray, q_other: np.ndarray, r2_other: np.ndarray, lit: np.ndarray):
+    """Exact line search for one squared radius with the other fixed.
+
+    A direction with squared ellipse-frame coordinates (q_axis, q_other) is
+    inside iff q_axis / r² ≤ 1 − q_other / r2_other, i.e. iff r² ≥ its
+    threshold. The score Σ (+1 lit, −1 shadowed) over the directions inside
+    is therefore a step function of r², maximized by a prefix of the
+    thresholds in sorted order.
+
+    Returns
+    -------
+    r2 : (T,) float32
+        The best squared radius (midway to the next threshold).
+    score : (T,) float32
+        Its score (≤ 0 means an empty ellipse is as good).
+    """
+    t, k = lit.shape
+    room = 1.0 - q_other / r2_other[:, None]
+    ok = room > 0
+    with np.errstate(divide="ignore", invalid="ignore"):
+        thr = np.where(ok, q_axis / np.where(ok, room, 1.0), np.inf).astype(np.float32)
+    # Sort thresholds with their lit flag in one go: non-negative float32
+    # bit patterns order like the floats; the flag rides in the lowest bit.
+    # Unreachable directions (infinite threshold) count as shadowed, so a
+    # best prefix never reaches into them.
+    key = thr.view(np.int32).astype(np.int64) << 1
+    key |= lit & ok
+    key.sort(axis=1)
+    cs = np.cumsum((key & 1).astype(np.int16) * 2 - 1, axis=1, dtype=np.int32)
+    best = np.argmax(cs, axis=1)
+    rows = np.arange(t)
+
+    def threshold(col):
+        return (key[rows, col] >> 1).astype(np.int32).view(np.float32)
+
+    cur = threshold(best)
+    nxt = np.where(best + 1 < k, threshold(np.minimum(best + 1, k - 1)), np.inf)
+    r2 = np.where(np.isfinite(nxt), 0.5 * (cur + nxt), cur * 1.05 + 1e-6)
+    return r2.astype(np.float32), cs[rows, best].astype(np.float32)
 
 
 def fit_ellipses(
     points: np.ndarray,
     lit: np.ndarray,
     *,
-    rounds: int = 4,
+    rounds: int = 2,
     progress: Progress = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Fit one shadow ellipse per texel.
+
+    Starts from the covariance ellipse of the lit points, then optimizes
+    r1 and r2 in turn by an exact line search (:func:`_best_radius`) for the
+    most lit minus shadowed directions inside.
 
     Parameters
     ----------
@@ -251,7 +290,7 @@ def fit_ellipses(
     lit : (T,K) bool
         Whether direction k is unshadowed at texel t.
     rounds : int
-        Rounds of the local radius search (each shrinks the step).
+        Rounds of the alternating radius search.
 
     Returns
     -------
@@ -269,27 +308,14 @@ def fit_ellipses(
         dy = points[..., 1] - center[:, None, 1]
     lx = axis[:, None, 0] * dx + axis[:, None, 1] * dy
     ly = -axis[:, None, 1] * dx + axis[:, None, 0] * dy
-    lx2 = (lx * lx).astype(np.float32)
-    ly2 = (ly * ly).astype(np.float32)
-    lit_w = np.where(lit, 1.0, -1.0).astype(np.float32)
-    r = np.maximum(radii, 1e-3).astype(np.float32)
-    best = _score(lx2, ly2, lit_w, r[:, 0], r[:, 1])
-    # Coordinate search on log-radii with a shrinking step.
-    step = 0.4
-    factors = np.exp(np.linspace(-1.0, 1.0, 5) * step)
+    q = ((lx * lx).astype(np.float32), (ly * ly).astype(np.float32))
+    r2 = (np.maximum(radii, 1e-3) ** 2).astype(np.float32)
     for rnd in range(rounds):
         for ax in (0, 1):
-            for f in factors:
-                if f == 1.0:
-                    continue
-                cand = r.copy()
-                cand[:, ax] *= f
-                s = _score(lx2, ly2, lit_w, cand[:, 0], cand[:, 1])
-                better = s > best
-                r[better] = cand[better]
-                best = np.where(better, s, best)
-        factors = np.exp(np.log(factors) * 0.5)
+            best, score = _best_radius(q[ax], q[1 - ax], r2[:, 1 - ax], lit)
+            r2[:, ax] = np.where(score > 0, best, r2[:, ax])
         report(progress, (rnd + 1) / rounds, f"shadow ellipses {rnd + 1}/{rounds}")
+    r = np.sqrt(r2)
     # Texels that see no sky / all of it get exact degenerate ellipses.
     none = cnt == 0
     every = cnt == k
@@ -299,7 +325,7 @@ def fit_ellipses(
     axis[none | every] = (1.0, 0.0)
     r[none] = EMPTY_RADIUS
     r[every] = FULL_RADIUS
-    return center, axis, r
+    return center, axis, r.astype(np.float32)
 
 
 def upper_directions(vis) -> np.ndarray:
