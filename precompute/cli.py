@@ -215,9 +215,14 @@ def cmd_bake(args) -> int:
 
 
 def cmd_visibility(args) -> int:
+    job = _image_job(args, ("visibility", "shadow_ellipses"), [((0.8, 0.8, 0.8), 0.0, 20.0, "phong")], {})
+    return _run_image_job(job, args)
+
+
+def _run_image_job(job, args) -> int:
+    """Bake a job made from a height image and print the summary."""
     from . import pipeline
 
-    job = _image_job(args, ("visibility", "shadow_ellipses"), [((0.8, 0.8, 0.8), 0.0, 20.0, "phong")], {})
     path = pipeline.run_job(job, args.out, force=args.force, progress=_progress(args),
                             max_memory=args.max_memory, threads=args.threads)
     _job_written()
@@ -226,7 +231,6 @@ def cmd_visibility(args) -> int:
 
 
 def cmd_brdf(args) -> int:
-    from . import pipeline
     from .errors import InputError
 
     if args.lights < 1 or args.views < 1:
@@ -238,11 +242,16 @@ def cmd_brdf(args) -> int:
     materials = [(tuple(args.albedo), args.ks, args.exponent, args.lobe)]
     job = _image_job(args, ("visibility", "shadow_ellipses", "brdf"), materials,
                      {"brdf_lights": args.lights, "brdf_views": args.views, "bounces": args.bounces})
-    path = pipeline.run_job(job, args.out, force=args.force, progress=_progress(args),
-                            max_memory=args.max_memory, threads=args.threads)
-    _job_written()
-    _print_summary(path, args.quiet)
-    return 0
+    return _run_image_job(job, args)
+
+
+def _short(v):
+    """Long lists as their range, dicts of numbers rounded, for one readable line."""
+    if isinstance(v, list) and len(v) > 4 and all(isinstance(x, (int, float)) for x in v):
+        return f"[{len(v)} values, {min(v):g}…{max(v):g}]"
+    if isinstance(v, dict):
+        return "{" + ", ".join(f"{k}: {round(x, 4) if isinstance(x, float) else x}" for k, x in v.items()) + "}"
+    return v
 
 
 def cmd_inspect(args) -> int:
@@ -261,7 +270,7 @@ def cmd_inspect(args) -> int:
     d = s["directions"]
     print(f"  directions: {d.get('count')} over the {d.get('domain')} ({d.get('method')})")
     for name, p in s["products"].items():
-        extra = ", ".join(f"{k}={v}" for k, v in p.items() if k not in ("file", "files", "lobe_file", "materials"))
+        extra = ", ".join(f"{k}={_short(v)}" for k, v in p.items() if k not in ("file", "files", "lobe_file", "materials"))
         print(f"  {name}" + (f": {extra}" if extra else ""))
     print(f"  size: {s['bytes'] / 2**20:.2f} MiB; made by loomlight {s['provenance'].get('version')}")
     return 0

@@ -64,6 +64,12 @@ class RayHits:
         return ~self.hit
 
 
+def _empty_hits(n: int):
+    """Result arrays of :class:`RayHits` for n rays, all escaped."""
+    return (np.zeros(n, dtype=bool), np.full(n, np.inf), np.full((n, 3), np.nan),
+            np.full(n, -1, dtype=np.int64), np.zeros((n, 2)), np.zeros(n, dtype=np.int32))
+
+
 def default_threads() -> int:
     """Worker threads for tracing: the CPUs this process may use."""
     try:
@@ -203,12 +209,7 @@ class TileScene:
         n = len(o)
         if max_reentries is None:
             max_reentries = self._default_reentries(d)
-        hit = np.zeros(n, dtype=bool)
-        dist = np.full(n, np.inf)
-        pos = np.full((n, 3), np.nan)
-        face = np.full(n, -1, dtype=np.int64)
-        bary = np.zeros((n, 2))
-        reent = np.zeros(n, dtype=np.int32)
+        hit, dist, pos, face, bary, reent = _empty_hits(n)
         bounds = [(s, min(n, s + chunk)) for s in range(0, n, chunk)]
         if not bounds:
             return RayHits(hit, dist, pos, face, bary, reent)
@@ -350,12 +351,7 @@ class TileScene:
 
     def _trace_chunk(self, o, d, max_reentries):
         n = len(o)
-        hit = np.zeros(n, dtype=bool)
-        dist = np.full(n, np.inf)
-        pos = np.full((n, 3), np.nan)
-        face = np.full(n, -1, dtype=np.int64)
-        bary = np.zeros((n, 2))
-        reent = np.zeros(n, dtype=np.int32)
+        hit, dist, pos, face, bary, reent = _empty_hits(n)
         zlo, zhi = self.z_range
         with np.errstate(divide="ignore", invalid="ignore"):
             inv = 1.0 / d

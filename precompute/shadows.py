@@ -193,9 +193,9 @@ def ray_traced(vis, light, scene=None) -> np.ndarray:
     if scene is None:
         scene = heightfield_scene(vis.height, vis.extent, vis.periodic)
     o = ray_origins(vis.height, vis.extent, vis.normals.astype(np.float64)).reshape(-1, 3)
-    res = scene.trace(o, np.broadcast_to(l, o.shape))
+    hit, _, _ = scene.trace_direction(o.astype(np.float32), l)
     facing = (vis.normals.reshape(-1, 3) @ l) > 0
-    return (res.escaped & facing).reshape(vis.shape).astype(np.float32)
+    return (~hit & facing).reshape(vis.shape).astype(np.float32)
 
 
 # ---------------------------------------------------------------- ellipses

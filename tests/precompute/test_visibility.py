@@ -148,3 +148,21 @@ def test_bad_directions_are_refused():
         visibility.heightfield(np.zeros((4, 4)), (1, 1), np.zeros((3, 3)))
     with pytest.raises(InputError):
         visibility.heightfield(np.zeros((4, 4)), (1, 1), np.ones((3, 2)))
+
+
+def test_single_direction_tracing_agrees_with_per_ray_tracing():
+    """The fast path for rays sharing a direction and the general tracer give the same hits."""
+    n = 24
+    x, y = grid(n)
+    h = 0.2 * np.sin(2 * np.pi * x) * np.cos(4 * np.pi * y)
+    ext = np.array([1.0, 1.5])
+    normals = visibility.heightfield_normals(h, ext)
+    o = visibility.ray_origins(h, ext, normals).reshape(-1, 3)
+    for periodic in (True, False):
+        scene = visibility.heightfield_scene(h, ext, periodic)
+        for d in directions.sphere(40).vectors:
+            hit, dist, xy = scene.trace_direction(o.astype(np.float32), d)
+            ref = scene.trace(o, np.broadcast_to(d, o.shape))
+            assert np.array_equal(hit, ref.hit)
+            assert np.allclose(dist[hit], ref.distance[ref.hit], rtol=1e-4, atol=1e-5)
+            assert np.allclose(xy, ref.position[ref.hit, :2], atol=1e-4)
