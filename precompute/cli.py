@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import math
 import signal
 import sys
@@ -316,10 +317,9 @@ def main(argv=None) -> int:
         return EXIT_CANCELLED
     except BrokenPipeError:
         # The reader went away (e.g. `inspect --json | head`): not an error.
-        try:
-            sys.stdout = open(os.devnull, "w")
-        except OSError:
-            pass
+        # Point stdout at /dev/null so the interpreter's final flush is quiet.
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
         return 0
     except LoomlightError as e:
         # One line, whatever the message holds (OpenImageIO errors span several).

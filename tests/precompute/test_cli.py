@@ -475,3 +475,29 @@ def test_sigterm_cancels_and_writes_nothing(tmp_path):
     assert stdout == ""
     assert not out.exists()
     assert leftovers(out) == []
+
+
+def test_a_closed_pipe_is_not_an_error(tmp_path):
+    """`inspect --json | head -1` must not end in a BrokenPipeError traceback."""
+    import subprocess
+    import sys
+
+    from precompute import directions  # noqa: F401  (the repo root is on sys.path)
+
+    bundle = tmp_path / "p.loom"
+    src = tmp_path / "p.toml"
+    src.write_text(
+        'schema = 1\nname = "p"\n[heightfield]\ngenerator = "sine"\nresolution = [8, 8]\n'
+        'extent = [1.0, 1.0]\n[heightfield.sine]\namplitude = 0.1\n'
+        '[[materials]]\nname = "m"\nalbedo = [0.5, 0.5, 0.5]\n'
+        '[bake]\ndirections = 16\nbounces = 1\nbrdf_lights = 2\nbrdf_views = 2\n'
+    )
+    root = __import__("pathlib").Path(__file__).resolve().parents[2]
+    run = subprocess.run([sys.executable, "-m", "precompute", "bake", str(src), "--out", str(bundle), "--quiet"],
+                         cwd=root, capture_output=True, text=True)
+    assert run.returncode == 0, run.stderr
+    # The reader exits at once, long before Python starts writing.
+    cmd = f'"{sys.executable}" -m precompute inspect "{bundle}" --json | true'
+    piped = subprocess.run(cmd, shell=True, cwd=root, capture_output=True, text=True)
+    assert "Traceback" not in piped.stderr
+    assert piped.stderr == ""
