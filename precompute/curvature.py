@@ -33,7 +33,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .errors import InputError
-from .progress import Progress, report, scaled
+from .progress import Progress, report
 from .shadows import ShadowEllipses, fit_ellipses, upper_directions
 
 

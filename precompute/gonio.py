@@ -20,7 +20,6 @@ in 1/sr without the cosine of the light direction.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Optional
 
 import numpy as np
 

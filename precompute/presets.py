@@ -27,20 +27,8 @@ from collections.abc import Mapping
 from typing import Optional
 
 from .errors import InputError, PresetError
-from .geometry.heightfields import (
-    GENERATORS,
-    HeightfieldTile,
-    Rule,
-    Record,
-    coerce,
-    describe,
-    did_you_mean,
-    image_info,
-    material_count,
-    param,
-    record_problems,
-    tile_from_generator,
-)
+from .geometry.heightfields import GENERATORS, HeightfieldTile, image_info, material_count, tile_from_generator
+from .schema import Record, Rule, coerce, describe, did_you_mean, param, record_problems
 
 __all__ = [
     "SCHEMA_VERSION",

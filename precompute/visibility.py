@@ -14,12 +14,12 @@ from __future__ import annotations
 
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
-from typing import Optional, Union
+from typing import Optional
 
 import numpy as np
 
 from .errors import InputError
-from .progress import Progress, report, scaled
+from .progress import Progress, report
 
 
 from .raycast import TileScene, default_threads
