@@ -168,10 +168,8 @@ def _image_job(args, products, materials, settings_overrides):
     )
 
 
-def _summary_line(path: Path) -> str:
-    from . import bundle
-
-    b = bundle.open(path)
+def _summary_line(b) -> str:
+    path = b.path
     s = b.summary()
     parts = [f"wrote {path}", f"{s['tile']['resolution'][0]}×{s['tile']['resolution'][1]} texels",
              f"{s['directions'].get('count')} directions", f"{s['bytes'] / 2**20:.1f} MiB"]
@@ -184,10 +182,10 @@ def _summary_line(path: Path) -> str:
 def _print_summary(path: Path, quiet: bool) -> None:
     from . import bundle
 
-    print(_summary_line(path))
+    b = bundle.open(path)
+    print(_summary_line(b))
     if quiet:
         return
-    b = bundle.open(path)
     t = b.manifest["provenance"]["timings"]
     print("timings: " + ", ".join(f"{k} {v:.2f} s" for k, v in t.items()))
     ill = b.products.get("illumination")
