@@ -1,0 +1,223 @@
+"""Woven cloth tiles (thesis 3.2): warp and weft yarn centrelines following a weave pattern.
+
+One tile is exactly one repeat of the pattern. Pattern row ``r`` is the weft
+at ``y = (r + 0.5) · weft_spacing``, running along x; column ``c`` the warp at
+``x = (c + 0.5) · warp_spacing``, running along y; ``1`` means the warp passes
+over the weft at that crossing (the convention of
+:mod:`~precompute.geometry.patterns` and the heightfield weave).
+
+Crimp
+-----
+At every crossing the warp and weft centrelines are one above the other,
+``D = (r_warp + r_weft)(1 + clearance)`` apart, so the yarn surfaces touch
+(or keep the clearance) without interpenetrating. ``crimp`` shares ``D``
+between the two: the warp's z swings between ``±crimp·D`` and the weft's
+between ``±(1 - crimp)·D``. crimp 0.5 bends both alike, 0 keeps the warps
+straight, 1 the wefts. Between two crossings a yarn is one cubic Bézier
+segment with horizontal tangents at both crossings (inner control points
+half-way), so over → under transitions are smooth (C1) and floats are flat.
+A yarn too thick for its spacing, or a crimp that makes a yarn bend around
+its neighbour more tightly than the yarns' radii allow, is rejected.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, fields
+
+import numpy as np
+
+from ..errors import InputError
+from ..schema import Record, _is_int, describe, param, record_problems
+from .patterns import validate_pattern
+from .tile import ClothTile, YarnCurve
+from .yarn import YarnSpec, sweep_all
+
+__all__ = ["WeaveSpec", "build_weave", "weave_curves"]
+
+_LISTS = ("warp_materials", "weft_materials")
+
+
+def _ids(name, value):
+    """(tuple of int, problems) for a non-empty list of material ids >= 0."""
+    if isinstance(value, np.ndarray):
+        value = value.tolist()
+    if _is_int(value):
+        value = (value,)
+    if not isinstance(value, (list, tuple)) or len(value) == 0:
+        return None, [(name, f"expected a non-empty array of material ids, got {describe(value)}")]
+    bad = [k for k, v in enumerate(value) if not _is_int(v) or int(v) < 0]
+    if bad:
+        return None, [(f"{name}[{bad[0]}]", f"must be an integer >= 0, got {describe(value[bad[0]])}")]
+    return tuple(int(v) for v in value), []
+
+
+@dataclass(frozen=True)
+class WeaveSpec(Record):
+    """A woven tile (thesis 3.2).
+
+    Attributes
+    ----------
+    pattern : tuple of tuple of int
+        0/1 interlacing matrix ``(R, C)`` or a name (``"plain"``,
+        ``"twill 2/2"``, ``"satin 5"``, ``"basket 2"``); row = weft, column =
+        warp, 1 = warp over weft.
+    warp_spacing, weft_spacing : float
+        Distance between neighbouring warps (along x) and wefts (along y),
+        scene units.
+    warp_radius, weft_radius : float
+        Yarn radii, scene units; ``2 · radius <= spacing``.
+    crimp : float
+        Share of the crossing separation taken by the warp's swing, [0, 1]
+        (see the module notes).
+    clearance : float
+        Extra separation at the crossings, a fraction of
+        ``r_warp + r_weft``, >= 0.
+    warp_materials, weft_materials : tuple of int
+        Material ids cycled over the warps (resp. wefts): ``(0, 0, 2)``
+        makes every third warp a stripe of material 2. Not schema-checked
+        fields (the schema has no integer-list kind): checked in
+        ``__post_init__`` and by :meth:`problems`.
+    """
+
+    _label = "weave"
+    pattern: tuple = param("plain", kind="pattern", doc="0/1 interlacing matrix or name ('plain', 'twill 2/2')")
+    warp_spacing: float = param(1.0, kind="number", lo=0.0, lo_open=True, doc="distance between warps (x)")
+    weft_spacing: float = param(1.0, kind="number", lo=0.0, lo_open=True, doc="distance between wefts (y)")
+    warp_radius: float = param(0.25, kind="number", lo=0.0, lo_open=True, doc="warp yarn radius")
+    weft_radius: float = param(0.25, kind="number", lo=0.0, lo_open=True, doc="weft yarn radius")
+    crimp: float = param(0.5, kind="number", lo=0.0, hi=1.0, doc="share of the crossing separation the warp swings")
+    clearance: float = param(0.01, kind="number", lo=0.0, doc="extra separation at crossings / (r_warp + r_weft)")
+    warp_materials: tuple = field(default=(0,))
+    weft_materials: tuple = field(default=(1,))
+
+    def __post_init__(self):
+        problems = []
+        for name in ("warp_materials", "weft_materials"):
+            v, ps = _ids(name, getattr(self, name))
+            problems += [f"{k}: {m}" for k, m in ps]
+            if not ps:
+                object.__setattr__(self, name, v)
+        values = {f.name: getattr(self, f.name) for f in fields(self) if f.name not in _LISTS}
+        out, more = record_problems(type(self), values)
+        problems += more
+        if problems:
+            raise InputError(f"{self._label}: " + "; ".join(problems))
+        for name, v in out.items():
+            object.__setattr__(self, name, v)
+
+    @classmethod
+    def problems(cls, values, where: str = "weave"):
+        """Every problem of a parameter table (for preset validation), like :func:`record_problems`.
+
+        Returns
+        -------
+        values : dict
+        problems : list of str
+        """
+        plain = {k: v for k, v in values.items() if k not in _LISTS}
+        out, problems = record_problems(cls, plain, where)
+        for name in ("warp_materials", "weft_materials"):
+            if name in values:
+                v, ps = _ids(name, values[name])
+                problems += [f"{where}.{k}: {m}" for k, m in ps]
+                if not ps:
+                    out[name] = v
+            else:
+                out[name] = (0,) if name == "warp_materials" else (1,)
+        return out, problems
+
+    @staticmethod
+    def _cross_problems(v):
+        out = []
+        for fam in ("warp", "weft"):
+            r, s = v.get(f"{fam}_radius"), v.get(f"{fam}_spacing")
+            if r is not None and s is not None and 2 * r > s:
+                out.append((f"{fam}_radius", f"{fam} yarns of radius {r:.6g} (diameter {2 * r:.6g}) do not fit "
+                                             f"their spacing {s:.6g}; use radius <= {s / 2:.6g}"))
+        return out
+
+
+def weave_curves(spec: WeaveSpec):
+    """Centrelines of one repeat.
+
+    Returns
+    -------
+    yarns : list of YarnCurve
+        Warps first (yarn ids ``0 .. C-1``, along y, shift ``(0, py, 0)``),
+        then wefts (``C .. C+R-1``, along x, shift ``(px, 0, 0)``).
+    period : (2,) float
+        ``(C · warp_spacing, R · weft_spacing)``.
+    """
+    pat = validate_pattern(spec.pattern)
+    R, C = pat.shape
+    sx, sy = spec.warp_spacing, spec.weft_spacing
+    px, py = C * sx, R * sy
+    D = (spec.warp_radius + spec.weft_radius) * (1.0 + spec.clearance)
+    aw, af = spec.crimp * D, (1.0 - spec.crimp) * D
+    yarns = []
+
+    def curve(along, across_pos, z, spacing, radius, yid, mat, shift):
+        # along: 0 = x, 1 = y; crossings at (k + 0.5) * spacing, k = 0..n-1, closing at n.
+        n = len(z)
+        zz = np.concatenate([z, z[:1]])
+        pos = (np.arange(n + 1) + 0.5) * spacing
+        ctrl = np.zeros((n, 4, 3))
+        t = np.array([0.0, 0.5, 0.5, 1.0])
+        ctrl[:, :, along] = pos[:-1, None] + t[None] * spacing
+        ctrl[:, :, 1 - along] = across_pos
+        ctrl[:, :2, 2] = zz[:-1, None]
+        ctrl[:, 2:, 2] = zz[1:, None]
+        return YarnCurve(ctrl, radius, yid, np.full(n, mat), shift)
+
+    for c in range(C):
+        z = np.where(pat[:, c] == 1, aw, -aw).astype(np.float64)
+        m = spec.warp_materials[c % len(spec.warp_materials)]
+        yarns.append(curve(1, (c + 0.5) * sx, z, sy, spec.warp_radius, c, m, (0.0, py, 0.0)))
+    for r in range(R):
+        z = np.where(pat[r, :] == 1, -af, af).astype(np.float64)
+        m = spec.weft_materials[r % len(spec.weft_materials)]
+        yarns.append(curve(0, (r + 0.5) * sy, z, sx, spec.weft_radius, C + r, m, (px, 0.0, 0.0)))
+    return yarns, np.array([px, py])
+
+
+def build_weave(spec: WeaveSpec, yarn: YarnSpec | None = None, *, name: str = "weave") -> ClothTile:
+    """A woven :class:`ClothTile`: one pattern repeat, periodic yarns, their swept strands.
+
+    Parameters
+    ----------
+    spec : WeaveSpec
+    yarn : YarnSpec or None
+        Ply/fibre structure of every yarn; None: solid yarns (one strand each).
+    name : str
+
+    Returns
+    -------
+    ClothTile
+        ``kind="weave"``, ``period = (C·warp_spacing, R·weft_spacing)``.
+
+    Raises
+    ------
+    InputError
+        When the yarns interpenetrate (a yarn thick against its spacing with
+        a strong crimp): centreline separation below ``r_a + r_b``.
+    """
+    if not isinstance(spec, WeaveSpec):
+        raise InputError(f"build_weave needs a WeaveSpec, got {type(spec).__name__}")
+    from .checks import yarn_separation
+
+    yarns, period = weave_curves(spec)
+    probe = ClothTile("weave", period, yarns, (), name=name)
+    gap = yarn_separation(probe)
+    if gap < -1e-9 * float(period.max()):
+        raise InputError(
+            f"weave: warp and weft interpenetrate by {-gap:.4g} (radii {spec.warp_radius:.4g}/{spec.weft_radius:.4g}, "
+            f"spacings {spec.warp_spacing:.4g}/{spec.weft_spacing:.4g}, crimp {spec.crimp:.3g}); "
+            f"use thinner yarns, wider spacing or a crimp nearer 0.5")
+    strands = sweep_all(yarns, yarn)
+    ids = sorted(set(spec.warp_materials) | set(spec.weft_materials))
+    if spec.warp_materials == (0,) and spec.weft_materials == (1,):
+        names = ("warp", "weft")
+    else:
+        names = tuple(f"material {k}" for k in range(max(ids) + 1))
+    params = {"weave": spec.to_dict(), "yarn": None if yarn is None else yarn.to_dict()}
+    return ClothTile("weave", period, yarns, strands, names, name, params)
