@@ -30,6 +30,9 @@ LOBES = ("phong", "blinn-phong")
 class MicroBRDF:
     """Per-texel micro BRDF parameters.
 
+    The sample axes are those of the discretization: (H, W) for a texture,
+    (T,) for a vertex table or a flattened atlas.
+
     Attributes
     ----------
     albedo : (H,W,3) float32
@@ -80,17 +83,19 @@ class MicroBRDF:
 
 
 def uniform(shape, albedo=(0.8, 0.8, 0.8), specular=0.0, exponent=20.0, lobe="phong") -> MicroBRDF:
-    """One micro BRDF for every texel of an (H, W) tile."""
+    """One micro BRDF for every texel of an (H, W) tile or every sample of a (T,) table."""
     return from_materials(np.zeros(shape, dtype=np.int16), [(albedo, specular, exponent, lobe)])
 
 
 def from_materials(material_ids: np.ndarray, materials) -> MicroBRDF:
-    """Per-texel parameters from a material id map.
+    """Per-sample parameters from a material id map.
 
     Parameters
     ----------
-    material_ids : (H,W) int
-        Material index per texel.
+    material_ids : (H,W) or (T,) int
+        Material index per texel of a texture, or per sample of a flat
+        discretization (a vertex table, ``Surface.material`` of an atlas);
+        the result has the same shape.
     materials : sequence of (albedo (3,), specular, exponent, lobe)
         One entry per material id; objects with attributes ``albedo``,
         ``specular``, ``exponent``, ``lobe`` work too.

@@ -31,9 +31,13 @@ incident light per active pair, and the specular part of a bounce runs over
 the (target, active pair) combinations of each texel instead of all N×N
 direction pairs. This is still the exact quadrature over the direction set.
 
-The same code serves any discretization that provides, per texel and
-direction, where the ray hits on a texture (a :class:`LookupTable`):
-heightfield textures now, atlas textures and vertex tables later.
+The same code serves any discretization that provides, per sample and
+direction, which samples the hit interpolates (a :class:`LookupTable` of
+k generic taps plus one nearest sample per active pair, built by
+:func:`table_from_taps`): heightfield textures (bilinear, k = 4, through
+:func:`table_from_hits`), atlas textures (bilinear on the atlas, k = 4) and
+vertex tables (barycentric over the hit triangle, k = 3), the last two from
+:func:`precompute.meshvis.surface_lookup`. "Texel" below means any sample.
 """
 
 from __future__ import annotations
@@ -97,10 +101,11 @@ class LookupTable:
         Sorted flat indices i·T + q of the radiance entries Y[i, q] that
         lookups read.
     target_texel, target_dir : (K,) int64
-    taps : (M,4) int64
-        Positions in ``targets`` of the four texels around each hit (bilinear).
-    tap_weights : (M,4) float32
-        w_i(p) times the bilinear weights.
+    taps : (M,k) int64
+        Positions in ``targets`` of the k samples each hit interpolates
+        (k = 4 bilinear texels, k = 3 triangle vertices).
+    tap_weights : (M,k) float32
+        w_i(p) times the interpolation weights.
     nearest : (M,) int64
         Position in ``targets`` of the texel nearest to each hit.
     sky : (S,) int64
@@ -109,7 +114,13 @@ class LookupTable:
     local_directions : (N,T,3) float32 or None
         Per-texel directions when the base is curved (thesis 6.4).
     shape : tuple
-        Texture shape the T texels come from, e.g. (H, W).
+        Shape the T samples come from, e.g. (H, W) of a texture or (T,)
+        of a vertex table; results come back in it.
+    fill : (T,) int64 or None
+        Where results are read from for each entry: the entry itself for
+        samples, another sample for atlas gutter texels, -1 for entries
+        that are not surface (their results are 0). None: every entry is
+        its own sample.
     """
 
     directions: np.ndarray
@@ -130,6 +141,7 @@ class LookupTable:
     sky: np.ndarray
     local_directions: Optional[np.ndarray] = None
     shape: tuple = field(default=())
+    fill: Optional[np.ndarray] = None
 
     @property
     def n_directions(self) -> int:
@@ -140,8 +152,8 @@ class LookupTable:
         return self.normals.shape[0]
 
     def primary(self, y: np.ndarray) -> np.ndarray:
-        """w_i(p) · Y[i, S_i[p]], bilinear, for the active pairs: y (K,C) → (M,C) float32."""
-        g = y[self.taps]  # (M,4,C)
+        """w_i(p) · Y[i, S_i[p]], interpolated over the taps, for the active pairs: y (K,C) → (M,C) float32."""
+        g = y[self.taps]  # (M,k,C)
         return np.einsum("mkc,mk->mc", g, self.tap_weights).astype(np.float32, copy=False)
 
     def secondary(self, y: np.ndarray) -> np.ndarray:
@@ -161,6 +173,13 @@ class LookupTable:
         out = np.zeros((self.n_directions * self.n_texels, y.shape[1]), np.float32)
         out[self.targets] = y
         return out.reshape(self.n_directions, self.n_texels, y.shape[1])
+
+    def filled(self, values: np.ndarray) -> np.ndarray:
+        """Per-sample results (T,C) with :attr:`fill` applied (gutters copied, non-surface 0)."""
+        if self.fill is None:
+            return values
+        src = self.fill
+        return np.where((src >= 0)[:, None], values[np.maximum(src, 0)], 0).astype(values.dtype, copy=False)
 
 
 def solid_angles(vis) -> np.ndarray:
@@ -242,18 +261,70 @@ def table_from_hits(*, directions, normals, weights, cosines, escaped, hit_uv, t
     n, t = weights.shape
     active = (~escaped) & (weights > 0)
     pairs = np.flatnonzero(active)
-    d_idx = pairs // t
     uv = np.asarray(hit_uv).reshape(n * t, 2)[pairs]
     idx, wts = bilinear_taps(uv, rows, cols, periodic)
     near = nearest_texel(uv, rows, cols, periodic)
+    return table_from_taps(
+        directions=directions, normals=normals, weights=weights, cosines=cosines, escaped=escaped,
+        active=active, taps=idx, tap_weights=wts, nearest=near, shape=tuple(texture_shape),
+        local_directions=local_directions,
+    )
+
+
+def table_from_taps(*, directions, normals, weights, cosines, escaped, active, taps, tap_weights, nearest,
+                    shape, fill=None, local_directions=None) -> LookupTable:
+    """A :class:`LookupTable` from generic per-pair lookups (any discretization).
+
+    Parameters
+    ----------
+    directions : (N,3) float
+    normals : (T,3) float
+    weights, cosines : (N,T) float
+        w_i(p) (0 for pairs that carry nothing) and signed ⟨n_p, d_i⟩.
+    escaped : (N,T) bool
+        Rays that left the geometry; those with weight > 0 see the sky.
+    active : (N,T) bool
+        Pairs that gather light through a hit (weight > 0, ray hit).
+    taps : (M,k) int
+        For the M active pairs in flat order (``np.flatnonzero(active)``),
+        the samples the hit interpolates (primary lookups).
+    tap_weights : (M,k) float
+        Interpolation weights (summing to 1 per pair).
+    nearest : (M,) int
+        The sample nearest to each hit (secondary lookups).
+    shape : tuple
+        Sample shape, prod(shape) = T.
+    fill : (T,) int, optional
+        See :attr:`LookupTable.fill`.
+    local_directions : (N,T,3) float, optional
+
+    Returns
+    -------
+    LookupTable
+    """
+    weights = np.asarray(weights)
+    escaped = np.asarray(escaped, dtype=bool)
+    active = np.asarray(active, dtype=bool)
+    n, t = weights.shape
+    if int(np.prod(shape)) != t:
+        raise InputError(f"shape {tuple(shape)} does not hold {t} samples")
+    pairs = np.flatnonzero(active)
+    m = len(pairs)
+    idx = np.asarray(taps, dtype=np.int64)
+    if idx.ndim != 2 or len(idx) != m:
+        raise InputError(f"taps must be (M,k) for the {m} active pairs, got shape {idx.shape}")
+    k = idx.shape[1]
+    wts = np.asarray(tap_weights, dtype=np.float64).reshape(m, k)
+    near = np.asarray(nearest, dtype=np.int64).reshape(m)
+    d_idx = pairs // t
     pw = weights.reshape(-1)[pairs]
     # Y[i, q] is read where a ray along d_i lands on q (lookups keep the direction).
     flat_taps = d_idx[:, None] * t + idx
     flat_near = d_idx * t + near
     targets, inverse = np.unique(np.concatenate([flat_taps.ravel(), flat_near]), return_inverse=True)
-    m = len(pairs)
-    taps = inverse[: 4 * m].reshape(m, 4)
-    nearest = inverse[4 * m:]
+    inverse = inverse.reshape(-1)
+    tap_pos = inverse[: k * m].reshape(m, k)
+    near_pos = inverse[k * m:]
     sky = np.flatnonzero(escaped & (weights > 0))
     return LookupTable(
         directions=np.asarray(directions, dtype=np.float64),
@@ -268,12 +339,13 @@ def table_from_hits(*, directions, normals, weights, cosines, escaped, hit_uv, t
         targets=targets.astype(np.int64),
         target_texel=(targets % t).astype(np.int64),
         target_dir=(targets // t).astype(np.int64),
-        taps=taps.astype(np.int64),
+        taps=tap_pos.astype(np.int64),
         tap_weights=(wts * pw[:, None]).astype(np.float32),
-        nearest=nearest.astype(np.int64),
+        nearest=near_pos.astype(np.int64),
         sky=sky.astype(np.int64),
         local_directions=None if local_directions is None else np.asarray(local_directions, np.float32),
-        shape=tuple(texture_shape),
+        shape=tuple(shape),
+        fill=None if fill is None else np.asarray(fill, dtype=np.int64).reshape(t),
     )
 
 
@@ -283,9 +355,10 @@ class TransportResult:
 
     Attributes
     ----------
-    direct : (H,W,3) float32
-        Light reflected once (sun and, if given, environment).
-    bounces : tuple of (H,W,3) float32
+    direct : (*shape,3) float32
+        Light reflected once (sun and, if given, environment); shape is
+        the table's sample shape ((H, W) texture, (T,) vertex table).
+    bounces : tuple of (*shape,3) float32
         ``bounces[k-1]``: light scattered k times inside the micro geometry
         before reaching the viewer.
     light, view : (3,) float64
@@ -615,9 +688,9 @@ class Transport:
             direct = self._reflect_light_toward(l, vv) * e_q
             if z_env is not None:
                 direct = direct + self.reflect_pairs(z_env, vv, sky=True)
-            bl = tuple(self.reflect_pairs(z, vv).reshape(t.shape + (3,)) for z in zb)
+            bl = tuple(t.filled(self.reflect_pairs(z, vv)).reshape(t.shape + (3,)) for z in zb)
             results.append(TransportResult(
-                direct=direct.reshape(t.shape + (3,)).astype(np.float32),
+                direct=t.filled(direct).reshape(t.shape + (3,)).astype(np.float32),
                 bounces=bl, light=l, view=vv,
             ))
         report(progress, 1.0, "transport done")

@@ -100,3 +100,116 @@ def test_several_views_share_one_transport():
     for v, r in zip(views, many):
         one = tr.run(LIGHT, v, bounces=2)
         assert np.allclose(one.total, r.total, rtol=1e-5, atol=1e-8)
+
+
+# ---------------------------------------------------------------- mesh tiles (chapter 7)
+
+from precompute import mesh_pathtracer, meshvis, surface  # noqa: E402
+from precompute.geometry.tile import MeshTile  # noqa: E402
+from precompute.transport import table_from_taps  # noqa: E402
+
+
+def mesh_tile(h):
+    v, f = visibility.heightfield_mesh(h, (1.0, 1.0), True)
+    return MeshTile(v, f, (1.0, 1.0))
+
+
+def mesh_transport(s, materials, n_dirs, bounces, light=LIGHT, view=VIEW, environment=None, irradiance=1.0):
+    vis = meshvis.surface_visibility(s, directions.sphere(n_dirs))
+    tr = Transport(meshvis.surface_lookup(s, vis), microbrdf.from_materials(s.material, materials))
+    lv = meshvis.ray_traced_shadows(s, light)
+    return tr.run(light, view, bounces=bounces, light_visibility=lv, environment=environment,
+                  irradiance=irradiance)
+
+
+@pytest.mark.parametrize("kind,specular", [("vertices", 0.0), ("atlas", 0.0), ("vertices", 0.3)])
+def test_mesh_dependent_tests_match_the_mesh_path_tracer(kind, specular):
+    h = bumpy(24)
+    m = mesh_tile(h)
+    s = surface.vertex_surface(m) if kind == "vertices" else surface.atlas_surface(m, 40)
+    mats = [((0.8, 0.5, 0.2) if specular == 0 else (0.6, 0.4, 0.2), specular, 4.0, "phong")]
+    res = mesh_transport(s, mats, 1024 if specular == 0 else 512, 3)
+    assert res.direct.shape == tuple(s.shape) + (3,)
+    pts = np.flatnonzero(s.valid)[::2]
+    ref = mesh_pathtracer.render(s, mats, LIGHT, VIEW, bounces=3, samples=128, points=pts, seed=5)
+    flat = lambda a: a.reshape(-1, 3)[pts]  # noqa: E731
+    assert np.allclose(flat(res.direct), flat(ref.orders[0]), rtol=1e-4, atol=1e-7)
+    for k in (1, 2, 3):
+        got = flat(res.bounces[k - 1]).mean(axis=0)
+        want = flat(ref.orders[k]).mean(axis=0)
+        se = np.sqrt((flat(ref.stderr[k]) ** 2).sum(axis=0)) / len(pts)
+        assert np.all(np.abs(got - want) <= 4 * se + 0.04 * want), (k, got, want, se)
+
+
+def test_atlas_and_vertex_table_agree_on_a_smooth_tile():
+    h = bumpy(32, amp=0.12)
+    m = mesh_tile(h)
+    mats = [((0.8, 0.6, 0.4), 0.0, 4.0, "phong")]
+    sv = surface.vertex_surface(m)
+    sa = surface.atlas_surface(m, 96)
+    rv = mesh_transport(sv, mats, 512, 2)
+    ra = mesh_transport(sa, mats, 512, 2)
+    # Common points: the mesh vertices, looked up in the atlas with its primary lookup.
+    mesh = sv.mesh
+    corner = np.repeat(np.arange(mesh.n_faces), 3)
+    bary = np.tile(np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]]), (mesh.n_faces, 1))
+    entry = sv.vertex_entry[mesh.faces.reshape(-1)]
+    idx, w = sa.locate(corner, bary)
+    for name in ("direct", "indirect"):
+        a = np.einsum("rk,rkc->rc", w, getattr(ra, name).reshape(-1, 3)[idx])
+        b = getattr(rv, name).reshape(-1, 3)[entry]
+        rel = np.abs(a - b).mean() / b.mean()
+        assert rel < 0.04, (name, rel)
+    assert abs(ra.indirect.reshape(-1, 3)[sa.valid].mean() / rv.indirect.mean() - 1) < 0.03
+
+
+@pytest.mark.parametrize("kind", ["vertices", "atlas"])
+def test_furnace_on_a_closed_periodic_mesh(kind):
+    """Albedo 1, white environment, no sun: every sample sends radiance 1, never more."""
+    m = mesh_tile(bumpy(16, amp=0.25))
+    s = surface.vertex_surface(m) if kind == "vertices" else surface.atlas_surface(m, 32)
+    res = mesh_transport(s, [((1.0, 1.0, 1.0), 0.0, 1.0, "phong")], 256, 40, irradiance=0.0,
+                         environment=(1.0, 1.0, 1.0))
+    tot = res.total.reshape(-1, 3)[s.valid]
+    assert tot.max() <= 1.0 + 1e-4
+    assert tot.min() > 0.97
+    if kind == "atlas":
+        # Gutter texels show their source sample, empty texels nothing.
+        flat = res.total.reshape(-1, 3)
+        assert np.allclose(flat[s.gutter], flat[s.source[s.gutter]])
+        assert np.all(flat[s.source < 0] == 0)
+
+
+def test_furnace_on_an_isolated_closed_mesh():
+    """A convex closed mesh sees only the environment: radiance exactly 1."""
+    v = np.array([[x, y, z] for z in (0, 1) for y in (0, 1) for x in (0, 1)], float)
+    f = np.array([[0, 2, 1], [1, 2, 3], [4, 5, 6], [5, 7, 6], [0, 1, 4], [1, 5, 4],
+                  [2, 6, 3], [3, 6, 7], [0, 4, 2], [2, 4, 6], [1, 3, 5], [3, 7, 5]])
+    s = surface.vertex_surface(MeshTile(v, f, None), max_edge=0.3)
+    res = mesh_transport(s, [((1.0, 1.0, 1.0), 0.0, 1.0, "phong")], 256, 3, irradiance=0.0,
+                         environment=(1.0, 1.0, 1.0))
+    facing = s.normals @ VIEW > 0
+    assert facing.sum() > 20
+    # Smooth normals interpolated over the cube's faces tilt a few rays into the
+    # own face: they come back after a bounce, a tiny amount of light is still in flight.
+    assert np.allclose(res.total[facing], 1.0, atol=3e-3)
+    assert res.total.max() <= 1.0 + 1e-5
+    assert np.all(res.total[~facing] == 0)  # samples facing away from the viewer send it nothing
+
+
+def test_generic_taps_reproduce_the_heightfield_table():
+    h = bumpy(12)
+    vis = visibility.heightfield(h, (1.0, 1.0), directions.sphere(64))
+    a = heightfield_lookup(vis)
+    b = table_from_taps(
+        directions=a.directions, normals=a.normals, weights=a.weights, cosines=a.cosines, escaped=a.escaped,
+        active=(~a.escaped) & (a.weights > 0), taps=a.targets[a.taps] % a.n_texels,
+        tap_weights=a.tap_weights / a.pair_weights[:, None], nearest=a.targets[a.nearest] % a.n_texels,
+        shape=a.shape,
+    )
+    assert np.array_equal(a.targets, b.targets) and np.array_equal(a.taps, b.taps)
+    assert np.allclose(a.tap_weights, b.tap_weights, atol=1e-6)
+    with pytest.raises(Exception):
+        table_from_taps(directions=a.directions, normals=a.normals, weights=a.weights, cosines=a.cosines,
+                        escaped=a.escaped, active=(~a.escaped) & (a.weights > 0), taps=a.taps[:5],
+                        tap_weights=a.tap_weights[:5], nearest=a.nearest[:5], shape=a.shape)
