@@ -9,15 +9,23 @@ define) and raises them together as one
 :class:`~precompute.errors.PresetError`. The schema is documented in
 ``docs/presets.md``; bundled presets live in ``presets/`` (:func:`bundled`).
 
-The tile table is ``[heightfield]`` today; mesh tiles (``[weave]`` /
-``[knit]``) will be further optional tables of :class:`Preset`, exactly one of
-which a preset names.
+A preset names exactly one geometry table: ``[heightfield]`` (a
+heightfield tile, which :func:`~precompute.pipeline.bake_preset` bakes),
+``[weave]`` (:class:`~precompute.geometry.weave.WeaveSpec`) or ``[knit]``
+(:class:`~precompute.geometry.knit.KnitSpec`); the yarn tiles take an optional
+``[yarn]`` table (:class:`~precompute.geometry.yarn.YarnSpec`: plies, fibres,
+twist) and ``[mesh]`` settings (:class:`MeshSettings`: tube sides or the
+implicit mesher). :attr:`Preset.kind` says which; :meth:`Preset.tile` gives
+the heightfield, :meth:`Preset.cloth` the yarns and strands,
+:meth:`Preset.mesh` a triangle mesh of any kind.
 """
 
 from __future__ import annotations
 
 import hashlib
 import json
+
+import numpy as np
 import os
 import re
 import tomllib
@@ -28,6 +36,10 @@ from typing import Optional
 
 from .errors import InputError, PresetError
 from .geometry.heightfields import GENERATORS, HeightfieldTile, image_info, material_count, tile_from_generator
+from .geometry.knit import KnitSpec, build_knit
+from .geometry.tile import ClothTile, MeshTile
+from .geometry.weave import WeaveSpec, build_weave
+from .geometry.yarn import YarnSpec, cloth_mesh
 from .schema import Record, Rule, coerce, describe, did_you_mean, param, record_problems
 
 __all__ = [
@@ -37,6 +49,8 @@ __all__ = [
     "MaterialSpec",
     "BakeSettings",
     "HeightfieldSpec",
+    "MeshSettings",
+    "KINDS",
     "Preset",
     "load",
     "from_dict",
@@ -54,7 +68,9 @@ NAME_PATTERN = re.compile(r"[a-z0-9][a-z0-9_-]*\Z")
 RESOLUTION_MIN, RESOLUTION_MAX = 4, 4096
 _ENERGY_SLACK = 1e-9  # albedo + specular may exceed 1 by rounding only
 
-_TOP_KEYS = ("schema", "name", "description", "heightfield", "materials", "bake")
+#: The geometry tables, one of which a preset names (its kind).
+KINDS = ("heightfield", "weave", "knit")
+_TOP_KEYS = ("schema", "name", "description", "heightfield", "weave", "knit", "yarn", "mesh", "materials", "bake")
 _HEIGHTFIELD_KEYS = ("generator", "resolution", "extent", "periodic")
 _RESOLUTION_RULE = Rule("integer2", lo=RESOLUTION_MIN, hi=RESOLUTION_MAX)
 _EXTENT_RULE = Rule("number2", lo=0.0, lo_open=True)
@@ -125,6 +141,11 @@ class BakeSettings(Record):
         Curvature (1 / scene unit) of the five-ellipse model (thesis 6.4), > 0.
     seed : int
         Random seed, >= 0.
+    btf_views, btf_lights, btf_resolution : int
+        BTF of a weave or knit (mesh) preset: view and light directions
+        (hemisphere sets) and pixels per image side, >= 1. Left out of
+        :meth:`to_dict` at their defaults, so heightfield presets keep
+        their digests.
     """
 
     _label = "bake settings"
@@ -140,6 +161,20 @@ class BakeSettings(Record):
     brdf_views: int = param(16, kind="integer", lo=1, doc="BRDF table view directions")
     curvature_step: float = param(0.05, kind="number", lo=0.0, lo_open=True, doc="curvature of the five-ellipse model")
     seed: int = param(0, kind="integer", lo=0, doc="random seed")
+    btf_views: int = param(40, kind="integer", lo=1, doc="BTF view directions (mesh presets)")
+    btf_lights: int = param(40, kind="integer", lo=1, doc="BTF light directions (mesh presets)")
+    btf_resolution: int = param(64, kind="integer", lo=1, doc="BTF pixels per image side (mesh presets)")
+
+    #: Settings only mesh bakes use; :meth:`to_dict` leaves them out at their defaults.
+    MESH_ONLY = {"btf_views": 40, "btf_lights": 40, "btf_resolution": 64}
+
+    def to_dict(self) -> dict:
+        """Field values as plain TOML/JSON types, mesh-only settings left out at their defaults."""
+        out = super().to_dict()
+        for k, default in self.MESH_ONLY.items():
+            if out.get(k) == default:
+                del out[k]
+        return out
 
     def replace(self, **overrides) -> "BakeSettings":
         """A copy with some settings changed, checked like a new one.
@@ -219,6 +254,46 @@ class HeightfieldSpec:
 
 
 @dataclass(frozen=True)
+class MeshSettings(Record):
+    """The ``[mesh]`` table of a weave or knit preset: how its yarns become triangles.
+
+    Attributes
+    ----------
+    mesher : str
+        ``"tubes"``: a tube around every strand
+        (:func:`~precompute.geometry.yarn.cloth_mesh`); ``"implicit"``: one
+        closed surface around all strands by marching cubes
+        (:func:`~precompute.geometry.implicit.implicit_mesh`).
+    sides : int
+        Vertices per tube ring, 3..64 (``"tubes"``).
+    voxel : float
+        Grid spacing of the implicit mesher as a fraction of the thinnest
+        yarn radius, in [0.1, 2] (``"implicit"``).
+    """
+
+    _label = "mesh"
+    mesher: str = param("tubes", kind="choice", choices=("tubes", "implicit"), doc="tubes or implicit surface")
+    sides: int = param(8, kind="integer", lo=3, hi=64, doc="vertices per tube ring")
+    voxel: float = param(0.3, kind="number", lo=0.1, hi=2.0, doc="implicit grid spacing / thinnest yarn radius")
+
+    def mesh(self, cloth: ClothTile) -> MeshTile:
+        """The triangle mesh of ``cloth`` with these settings.
+
+        ``"tubes"``: :func:`~precompute.geometry.yarn.cloth_mesh` with
+        ``sides``; ``"implicit"``:
+        :func:`~precompute.geometry.implicit.implicit_mesh` with a grid
+        spacing of ``voxel`` times the thinnest yarn radius, named like the
+        tile.
+        """
+        if self.mesher == "implicit":
+            from .geometry.implicit import implicit_mesh  # only when asked for
+
+            radius = min(y.radius for y in cloth.yarns)
+            return implicit_mesh(cloth, voxel=self.voxel * radius, name=cloth.name)
+        return cloth_mesh(cloth, sides=self.sides)
+
+
+@dataclass(frozen=True)
 class Preset:
     """A validated preset (schema version 1).
 
@@ -230,23 +305,60 @@ class Preset:
         ``[a-z0-9][a-z0-9_-]*``; the default bundle name.
     description : str
         Free text (may be empty).
-    heightfield : HeightfieldSpec
-        The tile.
+    heightfield : HeightfieldSpec or None
+        The tile of a heightfield preset.
     materials : tuple of MaterialSpec
         Material id k is ``materials[k]``.
     bake : BakeSettings
         Bake settings.
+    weave : WeaveSpec or None
+        The tile of a weave preset.
+    knit : KnitSpec or None
+        The tile of a knit preset.
+    yarn : YarnSpec or None
+        Yarn structure of a weave or knit preset (defaults when the preset
+        has no ``[yarn]`` table); None for heightfield presets.
+    mesh_settings : MeshSettings or None
+        The ``[mesh]`` table of a weave or knit preset (defaults when
+        absent); None for heightfield presets.
+
+    Exactly one of ``heightfield``, ``weave``, ``knit`` is set.
     """
 
     schema: int
     name: str
     description: str
-    heightfield: HeightfieldSpec
+    heightfield: Optional[HeightfieldSpec]
     materials: tuple
     bake: BakeSettings
+    weave: Optional[WeaveSpec] = None
+    knit: Optional[KnitSpec] = None
+    yarn: Optional[YarnSpec] = None
+    mesh_settings: Optional[MeshSettings] = None
 
     def __post_init__(self):
         object.__setattr__(self, "materials", tuple(self.materials))
+        given = [k for k in KINDS if getattr(self, k) is not None]
+        if len(given) != 1:
+            raise InputError(f"preset {self.name!r}: needs exactly one of heightfield, weave, knit; got "
+                             f"{', '.join(given) or 'none'}")
+        if given[0] != "heightfield":
+            if self.yarn is None:
+                object.__setattr__(self, "yarn", YarnSpec())
+            if self.mesh_settings is None:
+                object.__setattr__(self, "mesh_settings", MeshSettings())
+        elif self.yarn is not None or self.mesh_settings is not None:
+            raise InputError(f"preset {self.name!r}: yarn and mesh settings are for weave and knit presets")
+
+    @property
+    def kind(self) -> str:
+        """``"heightfield"``, ``"weave"`` or ``"knit"``: which geometry table the preset has."""
+        return next(k for k in KINDS if getattr(self, k) is not None)
+
+    @property
+    def material_names(self) -> tuple:
+        """The names of the materials, by id."""
+        return tuple(m.name for m in self.materials)
 
     def tile(self) -> HeightfieldTile:
         """The heightfield tile, named after the preset.
@@ -254,20 +366,72 @@ class Preset:
         Raises
         ------
         InputError
-            An image that cannot be read (any more) or does not fit.
+            A weave or knit preset (it has no heightfield: use :meth:`mesh`
+            or :meth:`cloth`), or an image that cannot be read (any more) or
+            does not fit.
         """
+        if self.heightfield is None:
+            raise InputError(f"preset {self.name!r} is a {self.kind} preset without a heightfield tile; "
+                             f"its geometry is a mesh: use Preset.mesh() or Preset.cloth() "
+                             f"(on the command line: python -m precompute model)")
         return self.heightfield.tile(self.name)
 
+    def cloth(self) -> ClothTile:
+        """The yarns and strands of a weave or knit preset, material names from ``[[materials]]``.
+
+        Raises
+        ------
+        InputError
+            A heightfield preset (it has no yarns: use :meth:`tile`), or
+            yarns that cannot be built.
+        """
+        if self.weave is not None:
+            tile = build_weave(self.weave, self.yarn, name=self.name)
+        elif self.knit is not None:
+            tile = build_knit(self.knit, self.yarn, name=self.name)
+        else:
+            raise InputError(f"preset {self.name!r} is a heightfield preset: it has no yarns; use tile() or mesh()")
+        return _dc_replace(tile, material_names=self.material_names)
+
+    def mesh(self, cloth: Optional[ClothTile] = None) -> MeshTile:
+        """A triangle mesh of the tile, named after the preset, with its period and material names.
+
+        Weave and knit presets: the tubes around their strands
+        (:func:`~precompute.geometry.yarn.cloth_mesh`, ``[mesh] sides``) or
+        the implicit surface (``[mesh] mesher = "implicit"``). Heightfield
+        presets: the surface through the texel centres
+        (:func:`~precompute.visibility.heightfield_mesh`), two triangles per
+        texel, each with the material of the texel at its first corner and
+        uv = (x / X, y / Y).
+
+        Parameters
+        ----------
+        cloth : ClothTile, optional
+            The preset's :meth:`cloth`, when already built (weave and knit
+            presets).
+        """
+        if self.heightfield is not None:
+            return heightfield_mesh_tile(self.tile(), self.material_names)
+        if cloth is None:
+            cloth = self.cloth()
+        return self.mesh_settings.mesh(cloth)
+
     def to_dict(self) -> dict:
-        """Every setting, defaults included, as TOML/JSON types; ``from_dict(p.to_dict()) == p``."""
-        return {
-            "schema": self.schema,
-            "name": self.name,
-            "description": self.description,
-            "heightfield": self.heightfield.to_dict(),
-            "materials": [m.to_dict() for m in self.materials],
-            "bake": self.bake.to_dict(),
-        }
+        """Every setting, defaults included, as TOML/JSON types; ``from_dict(p.to_dict()) == p``.
+
+        Heightfield presets give the same dictionary (and digest) as before
+        the weave and knit tables existed.
+        """
+        out = {"schema": self.schema, "name": self.name, "description": self.description}
+        if self.heightfield is not None:
+            out["heightfield"] = self.heightfield.to_dict()
+        else:
+            out[self.kind] = getattr(self, self.kind).to_dict()
+            out["yarn"] = {k: v for k, v in self.yarn.to_dict().items() if v is not None}
+            out["mesh"] = self.mesh_settings.to_dict()
+        out["materials"] = [m.to_dict() for m in self.materials]
+        out["bake"] = self.bake.to_dict()
+        return out
 
     def digest(self) -> str:
         """SHA-256 (hex) of the canonical JSON of the validated preset, for bundle provenance.
@@ -278,11 +442,41 @@ class Preset:
         path, so the digest follows the data, not where it lies.
         """
         data = self.to_dict()
-        if self.heightfield.generator == "image":
+        if self.heightfield is not None and self.heightfield.generator == "image":
             table = data["heightfield"]["image"]
             table["file_sha256"] = _file_sha256(table.pop("file"))
         text = json.dumps(data, sort_keys=True, separators=(",", ":"), ensure_ascii=True, allow_nan=False)
         return hashlib.sha256(text.encode("utf-8")).hexdigest()
+
+
+def heightfield_mesh_tile(tile: HeightfieldTile, material_names=()) -> MeshTile:
+    """A :class:`MeshTile` through the texel centres of a heightfield tile.
+
+    Parameters
+    ----------
+    tile : HeightfieldTile
+    material_names : tuple of str
+
+    Returns
+    -------
+    MeshTile
+        :func:`~precompute.visibility.heightfield_mesh` (a periodic tile gets
+        one extra row and column and covers exactly one period); the period
+        is the tile's extent (None when not periodic); each triangle has the
+        material of the texel at its first corner; uv = (x / X, y / Y) per
+        corner; no normals.
+    """
+    from .visibility import heightfield_mesh
+
+    h = tile.height
+    rows, cols = h.shape
+    v, f = heightfield_mesh(h, tile.extent, tile.periodic)
+    ncols = cols + 1 if tile.periodic else cols
+    first = f[:, 0]
+    mat = tile.material[(first // ncols) % rows, (first % ncols) % cols]
+    uv = v[f][..., :2] / np.asarray(tile.extent, dtype=np.float64)
+    return MeshTile(v, f, tuple(tile.extent) if tile.periodic else None, mat, None, uv,
+                    tuple(material_names), tile.name)
 
 
 def _file_sha256(path: str) -> str:
@@ -380,20 +574,59 @@ def from_dict(data, path: str = "<preset>", *, base_dir=None) -> Preset:
         description, ps = coerce(Rule("string"), data["description"])
         problems += [f"description: {msg}" for _, msg in ps]
 
-    heightfield, generator = None, None
-    if "heightfield" not in data:
-        problems.append("heightfield: missing required table [heightfield]")
-    elif not isinstance(data["heightfield"], Mapping):
-        problems.append(f"heightfield: expected a table, got {describe(data['heightfield'])}")
-    else:
+    kinds = [k for k in KINDS if k in data]
+    if len(kinds) > 1:
+        problems.append(f"{', '.join(kinds)}: a preset has exactly one geometry table, got "
+                        f"{' and '.join(f'[{k}]' for k in kinds)}")
+    kind = kinds[0] if kinds else None
+    heightfield, generator, weave, knit, yarn, mesh = None, None, None, None, None, None
+    used = None  # (material ids the tile uses, what uses them)
+    if kind is None:
+        problems.append("heightfield: missing required table [heightfield]")  # or [weave] / [knit] (docs)
+    for k in kinds:
+        if not isinstance(data[k], Mapping):
+            problems.append(f"{k}: expected a table, got {describe(data[k])}")
+            kinds = [q for q in kinds if q != k]
+    if "heightfield" in kinds:
         heightfield, generator = _heightfield(data["heightfield"], problems, Path(base_dir))
+        if generator is not None:
+            used = (material_count(generator) - 1, f"generator {generator!r}")
+    if "weave" in kinds:
+        weave, used = _weave(data["weave"], problems)
+    if "knit" in kinds:
+        knit, used = _knit(data["knit"], problems)
+    for key, cls in (("yarn", YarnSpec), ("mesh", MeshSettings)):
+        if key not in data:
+            continue
+        if kind == "heightfield" or kind is None:
+            problems.append(f"{key}: a [{key}] table belongs to [weave] and [knit] presets"
+                            + (", not to [heightfield] ones" if kind == "heightfield" else ""))
+        elif not isinstance(data[key], Mapping):
+            problems.append(f"{key}: expected a table, got {describe(data[key])}")
+        else:
+            values, ps = record_problems(cls, data[key], key)
+            problems += ps
+            if not ps:
+                obj = cls(**values)
+                if key == "yarn":
+                    yarn = obj
+                else:
+                    mesh = obj
+    if weave is not None and len(kinds) == 1:
+        # The yarns must not interpenetrate (a strong crimp with thick yarns); building
+        # the bare centrelines is cheap.
+        try:
+            build_weave(weave, None, name="check")
+        except InputError as exc:
+            problems.append(str(exc))
 
     materials = _materials(data.get("materials", None), "materials" in data, problems)
-    if generator is not None and materials is not None:
-        # Checked even when the rest of [heightfield] is broken: the generator is known.
-        need = material_count(generator)
+    if used is not None and materials is not None:
+        # Checked even when the rest of the tile table is broken: the ids are known.
+        top, what = used
+        need = top + 1
         if len(materials) < need:
-            problems.append(f"materials: generator {generator!r} uses material ids 0..{need - 1}, "
+            problems.append(f"materials: {what} uses material ids 0..{need - 1}, "
                             f"so it needs {need} [[materials]] entries; {len(materials)} defined")
 
     if "bake" not in data:
@@ -408,7 +641,34 @@ def from_dict(data, path: str = "<preset>", *, base_dir=None) -> Preset:
     if problems:
         raise PresetError(path, problems)
     bake = BakeSettings(**bake_values)
-    return Preset(schema, name, description, heightfield, tuple(materials), bake)
+    return Preset(schema, name, description, heightfield, tuple(materials), bake, weave, knit, yarn, mesh)
+
+
+def _weave(table: Mapping, problems: list):
+    """(WeaveSpec or None, (highest material id, what uses it) or None) of a ``[weave]`` table."""
+    values, ps = WeaveSpec.problems(table, "weave")
+    problems += ps
+    ids = [i for key in ("warp_materials", "weft_materials") if key in values for i in values[key]]
+    used = (max(ids), "[weave] warp_materials/weft_materials") if ids else None
+    if ps:
+        return None, used
+    return WeaveSpec(**values), used
+
+
+def _knit(table: Mapping, problems: list):
+    """(KnitSpec or None, (highest material id, what uses it) or None) of a ``[knit]`` table."""
+    ps = KnitSpec.problems(table, "knit")
+    problems += ps
+    rows = table.get("row_materials")
+    if isinstance(rows, list) and rows and all(isinstance(v, int) and not isinstance(v, bool) for v in rows):
+        used = (max(rows), "[knit] row_materials")
+    else:
+        ids = [table.get(k, KnitSpec.__dataclass_fields__[k].default) for k in ("leg_material", "loop_material")]
+        ids = [v for v in ids if isinstance(v, int) and not isinstance(v, bool)]
+        used = (max(ids), "[knit] leg_material/loop_material") if ids else None
+    if ps:
+        return None, used
+    return KnitSpec(**dict(table)), used
 
 
 def _required(data: Mapping, key: str, rule: Rule, problems: list):

@@ -24,7 +24,7 @@ def test_register_unregister_twice_leaves_nothing(source_package, state, is_regi
         assert is_registered(OPERATOR)
         during = state.snapshot("loomlight")
         added = {name for _menu, module, name in during["draw_funcs"] - before["draw_funcs"]}
-        assert added == {"draw_image_menu"}
+        assert {"draw_image_menu", "draw_add_menu"} <= added
         source_package.unregister()
         assert not is_registered(OPERATOR)
         state.assert_same(before, state.snapshot("loomlight"))

@@ -13,6 +13,8 @@ from precompute.errors import InputError, LoomlightError, PresetError
 from precompute.geometry import heightfields as hf
 
 BUNDLED = presets.bundled()
+#: The bundled heightfield presets (the others are weave and knit mesh tiles, tested below).
+HEIGHTFIELD_BUNDLED = tuple(p for p in BUNDLED if "[heightfield]" in p.read_text(encoding="utf-8"))
 
 
 def minimal(**overrides) -> dict:
@@ -77,7 +79,7 @@ def test_the_bundled_presets_are_there():
     assert presets.DEFAULT_PRESET.is_file() and presets.DEFAULT_PRESET.stem == "plain-weave"
 
 
-@pytest.mark.parametrize("path", BUNDLED, ids=[p.stem for p in BUNDLED])
+@pytest.mark.parametrize("path", HEIGHTFIELD_BUNDLED, ids=[p.stem for p in HEIGHTFIELD_BUNDLED])
 def test_every_bundled_preset_loads_and_builds_its_tile(path):
     preset = presets.load(path)
     assert preset.name == path.stem and preset.schema == 1
@@ -426,3 +428,179 @@ def test_every_problem_in_one_file_is_reported_together(tmp_path):
     for line, start in zip(err.problems, expected):
         assert line.startswith(start), (line, start)
     assert str(err).startswith(f"{path}: {len(expected)} problems: ")
+
+
+# --------------------------------------------------------------------------- mesh presets: [weave], [knit], [yarn], [mesh]
+
+from precompute.geometry.knit import KnitSpec  # noqa: E402
+from precompute.geometry.tile import ClothTile, MeshTile  # noqa: E402
+from precompute.geometry.weave import WeaveSpec  # noqa: E402
+from precompute.geometry.yarn import YarnSpec  # noqa: E402
+
+MESH_PRESETS = ("plain-weave-cotton", "denim-twill", "satin-5", "jersey-wool", "rib-1x1", "purl", "garter")
+
+
+def weave_doc(**overrides) -> dict:
+    """A valid weave preset document."""
+    data = {
+        "schema": 1,
+        "name": "w",
+        "weave": {"pattern": "plain", "warp_spacing": 0.5, "weft_spacing": 0.5,
+                  "warp_radius": 0.12, "weft_radius": 0.12},
+        "materials": [{"name": "warp", "albedo": [0.5, 0.5, 0.5]}, {"name": "weft", "albedo": [0.2, 0.3, 0.4]}],
+    }
+    data.update(overrides)
+    return data
+
+
+def knit_doc(**overrides) -> dict:
+    """A valid knit preset document."""
+    data = {
+        "schema": 1,
+        "name": "k",
+        "knit": {"stitch": "jersey", "stitch_width": 1.0, "stitch_height": 0.8, "loop_depth": 0.2,
+                 "yarn_radius": 0.06},
+        "materials": [{"name": "legs", "albedo": [0.5, 0.5, 0.5]}, {"name": "loops", "albedo": [0.2, 0.3, 0.4]}],
+    }
+    data.update(overrides)
+    return data
+
+
+def test_the_mesh_presets_are_shipped_and_heightfield_ones_kept():
+    names = {p.stem for p in BUNDLED}
+    assert set(MESH_PRESETS) <= names
+    kinds = {p.stem: presets.load(p).kind for p in BUNDLED}
+    assert {kinds[n] for n in ("plain-weave", "weave-128", "corduroy", "plaid", "vgroove")} == {"heightfield"}
+    assert {n for n in MESH_PRESETS if kinds[n] == "weave"} == {"plain-weave-cotton", "denim-twill", "satin-5"}
+    assert {n for n in MESH_PRESETS if kinds[n] == "knit"} == {"jersey-wool", "rib-1x1", "purl", "garter"}
+
+
+def test_weave_preset_defaults_round_trip_and_digest():
+    p = presets.from_dict(weave_doc())
+    assert p.kind == "weave" and p.heightfield is None and p.knit is None
+    assert p.weave == WeaveSpec(pattern=((1, 0), (0, 1)), warp_spacing=0.5, weft_spacing=0.5,
+                                warp_radius=0.12, weft_radius=0.12)
+    assert p.yarn == YarnSpec() and p.mesh_settings == presets.MeshSettings()
+    assert (p.mesh_settings.mesher, p.mesh_settings.sides) == ("tubes", 8)
+    d = p.to_dict()
+    assert set(d) == {"schema", "name", "description", "weave", "yarn", "mesh", "materials", "bake"}
+    assert presets.from_dict(d) == p and presets.from_dict(d).digest() == p.digest()
+    twill = presets.from_dict(set_in(weave_doc(), ["weave", "pattern"], "twill 2/2"))
+    assert twill.digest() != p.digest()
+    assert presets.from_dict(weave_doc(yarn={"plies": 2, "ply_twist": 3.0})).digest() != p.digest()
+
+
+def test_heightfield_presets_keep_their_dictionary():
+    d = presets.from_dict(minimal()).to_dict()
+    assert set(d) == {"schema", "name", "description", "heightfield", "materials", "bake"}
+
+
+def test_knit_preset_builds_cloth_and_mesh_with_the_preset_material_names():
+    p = presets.from_dict(knit_doc(knit={**knit_doc()["knit"], "loop_material": 1}, mesh={"sides": 5}))
+    assert p.kind == "knit" and isinstance(p.knit, KnitSpec)
+    cloth = p.cloth()
+    assert isinstance(cloth, ClothTile) and cloth.material_names == ("legs", "loops") and cloth.name == "k"
+    mesh = p.mesh(cloth)
+    assert isinstance(mesh, MeshTile) and mesh.material_names == ("legs", "loops")
+    assert set(mesh.face_material.tolist()) == {0, 1}
+    assert np.array_equal(mesh.period, cloth.period)
+    assert mesh.n_faces % 5 == 0
+
+
+def test_tile_of_a_mesh_preset_and_cloth_of_a_heightfield_preset_are_clear_errors():
+    with pytest.raises(InputError, match=r"weave preset without a heightfield tile.*Preset\.mesh\(\)"):
+        presets.from_dict(weave_doc()).tile()
+    with pytest.raises(InputError, match="heightfield preset: it has no yarns"):
+        presets.from_dict(minimal()).cloth()
+    mesh = presets.from_dict(minimal()).mesh()  # heightfields have a mesh too
+    assert mesh.n_faces == 2 * 16 * 16 and np.array_equal(mesh.period, (1.0, 1.0))
+    assert mesh.material_names == ("warp", "weft") and mesh.uv.shape == (mesh.n_faces, 3, 2)
+
+
+def test_implicit_mesher():
+    p = presets.from_dict(weave_doc(mesh={"mesher": "implicit", "voxel": 0.6}))
+    mesh = p.mesh()
+    assert mesh.n_faces > 0 and np.array_equal(mesh.period, (1.0, 1.0)) and mesh.material_names == ("warp", "weft")
+
+
+@pytest.mark.parametrize("data,expected", [
+    (weave_doc(knit=knit_doc()["knit"]), "weave, knit: a preset has exactly one geometry table, got [weave] and [knit]"),
+    (set_in(minimal(), ["weave"], weave_doc()["weave"]),
+     "heightfield, weave: a preset has exactly one geometry table, got [heightfield] and [weave]"),
+    (weave_doc(weave=[1]), "weave: expected a table, got an array of 1"),
+    (set_in(weave_doc(), ["weave", "warp_spacng"], 0.5), "weave.warp_spacng: unknown key (did you mean 'warp_spacing'?)"),
+    (set_in(weave_doc(), ["weave", "crimp"], True), "weave.crimp: expected a number, got boolean true"),
+    (set_in(weave_doc(), ["weave", "crimp"], 1.5), "weave.crimp: must be in [0, 1], got 1.5"),
+    (set_in(weave_doc(), ["weave", "pattern"], [[1, 0], [0]]),
+     "weave.pattern: rows differ in length (2, 1); the matrix must be rectangular"),
+    (set_in(weave_doc(), ["weave", "pattern"], []), "weave.pattern: must not be empty"),
+    (set_in(weave_doc(), ["weave", "pattern"], [[1, 2], [0, 1]]), "weave.pattern[0][1]: must be 0 or 1, got integer 2"),
+    (set_in(weave_doc(), ["weave", "warp_radius"], 0.3),
+     "weave.warp_radius: warp yarns of radius 0.3 (diameter 0.6) do not fit their spacing 0.5; use radius <= 0.25"),
+    (set_in(set_in(weave_doc(), ["weave", "warp_radius"], 0.2), ["weave", "weft_radius"], 0.2),
+     "weave: warp and weft interpenetrate"),
+    (set_in(weave_doc(), ["weave", "weft_materials"], [1, 2]),
+     "materials: [weave] warp_materials/weft_materials uses material ids 0..2, so it needs 3 [[materials]] entries; 2 defined"),
+    (set_in(weave_doc(), ["weave", "warp_materials"], [0, "x"]), "weave.warp_materials[1]: must be an integer >= 0, got string 'x'"),
+    (weave_doc(yarn={"plies": 0}), "yarn.plies: must be >= 1, got 0"),
+    (weave_doc(yarn={"fibre_twists": 1.0}), "yarn.fibre_twists: unknown key (did you mean 'fibre_twist'?)"),
+    (weave_doc(yarn={"ply_twist": "S"}), "yarn.ply_twist: expected a number, got string 'S'"),
+    (weave_doc(yarn={"fibre_layout": "bitmap"}), "yarn.cross_section: is required with fibre_layout 'bitmap'"),
+    (weave_doc(yarn=3), "yarn: expected a table, got integer 3"),
+    (weave_doc(mesh={"sides": 2}), "mesh.sides: must be in [3, 64], got 2"),
+    (weave_doc(mesh={"mesher": "implict"}),
+     "mesh.mesher: must be one of 'tubes', 'implicit', got string 'implict' (did you mean 'implicit'?)"),
+    (weave_doc(mesh={"sied": 8}), "mesh.sied: unknown key (did you mean 'sides'?)"),
+    (minimal(yarn={}), "yarn: a [yarn] table belongs to [weave] and [knit] presets, not to [heightfield] ones"),
+    (minimal(mesh={"sides": 8}), "mesh: a [mesh] table belongs to [weave] and [knit] presets, not to [heightfield] ones"),
+    (set_in(knit_doc(), ["knit", "stitch"], "jerzey"),
+     "knit.stitch: must be one of 'jersey', 'purl', 'rib1x1', 'rib2x2', 'garter', got string 'jerzey' (did you mean 'jersey'?)"),
+    (set_in(knit_doc(), ["knit", "rows"], True), "knit.rows: expected an integer, got boolean true"),
+    (set_in(knit_doc(), ["knit", "yarn_radius"], 0.3), "knit.yarn_radius: yarn too thick for the stitch"),
+    (set_in(knit_doc(), ["knit", "loop_material"], 3),
+     "materials: [knit] leg_material/loop_material uses material ids 0..3, so it needs 4 [[materials]] entries; 2 defined"),
+    (set_in(set_in(knit_doc(), ["knit", "stitch"], "garter"), ["knit", "row_materials"], [0, 1, 2, 1]),
+     "materials: [knit] row_materials uses material ids 0..2, so it needs 3 [[materials]] entries; 2 defined"),
+])
+def test_each_kind_of_mesh_preset_problem_is_reported(data, expected):
+    assert only_problem(data).startswith(expected)
+
+
+def test_every_problem_of_a_knit_preset_is_reported_together(tmp_path):
+    path = write(tmp_path, """\
+        schema = 1
+        name = "k"
+
+        [knit]
+        stitch = "rib1x1"
+        stitches = 3
+        yarn_radus = 0.05
+        loop_material = 2
+
+        [yarn]
+        plies = 0
+        twist = 3.0
+
+        [mesh]
+        sides = 100
+        mesher = "marching"
+
+        [[materials]]
+        name = "a"
+        albedo = [0.5, 0.5, 0.5]
+        """)
+    with pytest.raises(PresetError) as info:
+        presets.load(path)
+    expected = [
+        "knit.yarn_radus: unknown key (did you mean 'yarn_radius'?)",
+        "knit.stitches: rib1x1 repeats every 2 stitches",
+        "yarn.twist: unknown key",
+        "yarn.plies: must be >= 1, got 0",
+        "mesh.mesher: must be one of 'tubes', 'implicit', got string 'marching'",
+        "mesh.sides: must be in [3, 64], got 100",
+        "materials: [knit] leg_material/loop_material uses material ids 0..2, so it needs 3",
+    ]
+    problems = info.value.problems
+    assert len(problems) == len(expected), problems
+    for line, start in zip(problems, expected):
+        assert line.startswith(start), (line, start)
