@@ -9,10 +9,12 @@ and the error re-raised, so a failed enable leaves nothing behind either.
 
 import bpy
 
-from . import jobs, operators
+from . import jobs, operators, tiles
+from . import bake_ops, bundles, lod, materials, nodes_common, nodes_heightfield, panels, properties
 
 #: Modules in registration order.
-MODULES = (jobs, operators)
+MODULES = (jobs, operators, tiles,
+           properties, nodes_common, nodes_heightfield, lod, bundles, materials, bake_ops, panels)
 
 # What register() did, undone by unregister() in reverse (makes both repeatable).
 _registered_classes: list[type] = []

@@ -1,0 +1,227 @@
+"""The "Heightfield Cloth" node group: chapter 6 bundle data as a bump map with shadows and indirect light.
+
+The group evaluates the model of ``precompute/cloth_model.py`` per pixel
+(that module's docstring is the reference; the GPU test compares both):
+bump normal from ``normals.exr`` in the UV map's tangent frame, the tile's
+micro BRDF (``material.exr``, ``material_lobe.exr``), the ellipse shadow
+test of eqs. 6.1–6.3 (``ellipse_*.exr``) with the light projected into the
+tangent plane, and indirect light interpolated between the scatter regions
+(``scatter_regions.exr``) with normalized cosine-power weights.
+
+Outputs
+-------
+Per-Light (Blender 5.x only)
+    Every light of the scene through the model: Light Evaluation gives the
+    direction and the falloff, Light Info colour and power (a sun of
+    strength S has Power = S/π), Shadow Raycast the scene's shadows; the
+    per-light radiance goes into Light Accumulation (EEVEE only).
+Key Light
+    The same model for one light given by the Key inputs (direction or
+    position, colour × strength), as an emission: the fallback for Blender
+    without the per-light nodes and for Cycles.
+Both add ``Ambient × albedo`` (ambient light from the world).
+"""
+
+from __future__ import annotations
+
+import math
+
+import bpy
+
+from . import nodes_common
+from .nodes_common import Graph, new_socket
+
+classes = ()
+
+BUILDER = "heightfield_cloth"
+GROUP_PREFIX = "Heightfield Cloth"
+DEFAULT_SOFTNESS = 0.05
+
+
+def group_name(bundle_name: str) -> str:
+    return f"{GROUP_PREFIX} ({bundle_name})"
+
+
+def build(bundle, images: dict, *, name: str | None = None, interpolation: str = 'Linear',
+          ellipse_interpolation: str = 'Closest', per_light: bool | None = None):
+    """Build (or rebuild) the group for ``bundle``.
+
+    Parameters
+    ----------
+    bundle : precompute.bundle.Bundle
+        Must have the ``normals``, ``material`` and ``shadow_ellipses`` products;
+        ``scatter_regions`` adds indirect light.
+    images : dict
+        Bundle file name → ``bpy.types.Image`` (from :func:`addon.bundles.heightfield_images`).
+    name : str, optional
+        Group name (default :func:`group_name`).
+    interpolation : {'Linear', 'Closest'}
+        Sampling of the normal, material and scatter maps.
+    ellipse_interpolation : {'Closest', 'Linear'}
+        Sampling of the ellipse maps (Closest: each texel's own ellipse).
+    per_light : bool, optional
+        Build the Per-Light output (default: where the nodes exist).
+
+    Returns
+    -------
+    bpy.types.ShaderNodeTree
+    """
+    if per_light is None:
+        per_light = nodes_common.has_light_nodes()
+    prods = bundle.products
+    name = name or group_name(bundle.name)
+    with nodes_common.rebuilt_group(name, BUILDER) as tree:
+        tree["loomlight_bundle"] = str(bundle.path)
+        _interface(tree, per_light)
+        g = Graph(tree)
+        gi = g.node("NodeGroupInput")
+        go = g.node("NodeGroupOutput")
+        geo = g.node("ShaderNodeNewGeometry")
+        tan = g.node("ShaderNodeTangent", direction_type='UV_MAP')
+        tan.uv_map = ""
+
+        # Tangent frame of the UV map (orthonormalized against the shading normal).
+        N = geo.outputs["Normal"]
+        t0 = tan.outputs["Tangent"]
+        T = g.normalize(g.vmath('SUBTRACT', t0, g.scale(N, g.dot(N, t0))))
+        B = g.vmath('CROSS_PRODUCT', N, T)
+
+        # Tile coordinate.
+        t = g.vmath('FRACTION', g.scale(gi.outputs["UV"], gi.outputs["Tiling"]))
+        t = g.vmul(t, (1.0, 1.0, 0.0))
+
+        def tex(fname, interp=interpolation):
+            return g.texture(images[fname], t, interpolation=interp, label=fname)
+
+        nrm, _ = tex(prods["normals"]["file"])
+        mat, ks = tex(prods["material"]["file"])
+        lobe_map, _ = tex(prods["material"]["lobe_file"])
+        e0, _ = tex(prods["shadow_ellipses"]["files"][0], ellipse_interpolation)
+        e1, _ = tex(prods["shadow_ellipses"]["files"][1], ellipse_interpolation)
+
+        nx, ny, nz = g.separate(nrm)
+        st = gi.outputs["Strength"]
+        nt = g.normalize(g.combine(g.mul(nx, st), g.mul(ny, st), nz))
+        a, b, c = g.separate(nt)
+        n = g.vadd(g.vadd(g.scale(T, a), g.scale(B, b)), g.scale(N, c))
+        v = geo.outputs["Incoming"]
+        ndv = g.dot(n, v)
+        vmask = g.gt(ndv, 0.0)
+        albedo = mat
+        exponent, blinn, _ = g.separate(lobe_map)
+        tint = gi.outputs["Tint"]
+        softness = gi.outputs["Shadow Softness"]
+        # f without the lobe: albedo/π · [n·v > 0]
+        lambert = g.scale(albedo, g.div(vmask, math.pi))
+        norm = g.mix(g.div(g.add(exponent, 2.0), 2 * math.pi), g.div(g.add(exponent, 8.0), 8 * math.pi), blinn)
+        scatter = _scatter_setup(g, bundle, images, t, interpolation)
+        e_data = (T, B, N, n, v, ndv, vmask, lambert, ks, exponent, blinn, norm, e0, e1, softness, scatter)
+
+        ambient = g.scale(g.vmul(gi.outputs["Ambient"], albedo), 1.0)
+        ambient = g.vmul(ambient, tint)
+
+        if per_light:
+            le = g.node("ShaderNodeLightEvaluation", label="Light Evaluation")
+            g.feed(le.inputs["Normal"], n)
+            le2 = g.node("ShaderNodeLightEvaluation", label="Light Falloff")
+            g.feed(le2.inputs["Normal"], le.outputs["Direction"])
+            info = g.node("ShaderNodeLightInfo")
+            shadow = g.node("ShaderNodeShadowRaycast")
+            # E = π · Power · Color · scene shadow (a sun of strength S: Power = S/π).
+            e_col = g.scale(g.vmul(info.outputs["Color"], shadow.outputs["Color"]),
+                            g.mul(info.outputs["Power"], math.pi))
+            l = le.outputs["Direction"]
+            # The cosine is computed here (EEVEE's Factor softens it at grazing angles); Light
+            # Falloff, evaluated with the light's own direction as normal, is the falloff alone.
+            e_l = g.scale(e_col, le2.outputs["Factor"])
+            rad = _radiance(g, e_data, l, g.scale(e_l, g.maximum(g.dot(n, l), 0.0)), e_l)
+            acc = g.node("ShaderNodeLightAccumulation")
+            g.feed(acc.inputs["Diffuse Light"], g.vmul(rad, tint))
+            g.feed(acc.inputs["Diffuse Color"], (1.0, 1.0, 1.0, 1.0))
+            add = g.node("ShaderNodeAddShader")
+            tree.links.new(acc.outputs[0], add.inputs[0])
+            tree.links.new(g.emission(ambient), add.inputs[1])
+            tree.links.new(add.outputs[0], go.inputs["Per-Light"])
+
+        # Key light: a sun (its axis) or a point light (its position), by Key Is Sun.
+        l_key, e_key = nodes_common.key_light_terms(g, gi, geo)
+        rad = _radiance(g, e_data, l_key, g.scale(e_key, g.maximum(g.dot(n, l_key), 0.0)), e_key)
+        tree.links.new(g.emission(g.vadd(g.vmul(rad, tint), ambient)), go.inputs["Key Light"])
+        tree.links.new(albedo, go.inputs["Albedo"])
+    return tree
+
+
+def _interface(tree, per_light: bool) -> None:
+    new_socket(tree, "UV", 'INPUT', 'NodeSocketVector', description="Garment UV (the tile repeats Tiling times across it)")
+    new_socket(tree, "Tiling", 'INPUT', 'NodeSocketFloat', 1.0, 0.0, 1e4, "Tile repeats across the UV map")
+    new_socket(tree, "Strength", 'INPUT', 'NodeSocketFloat', 1.0, 0.0, 10.0, "Bump strength (1 = the baked normals)")
+    new_socket(tree, "Tint", 'INPUT', 'NodeSocketColor', (1.0, 1.0, 1.0, 1.0), description="Multiplies the result")
+    new_socket(tree, "Shadow Softness", 'INPUT', 'NodeSocketFloat', DEFAULT_SOFTNESS, 1e-4, 10.0,
+               "Width of the soft edge of the ellipse shadow test")
+    new_socket(tree, "Ambient", 'INPUT', 'NodeSocketColor', (0.0, 0.0, 0.0, 1.0), description="Ambient light (world)")
+    new_socket(tree, "Key Direction", 'INPUT', 'NodeSocketVector', (0.0, 0.0, 1.0), description="Toward a sun key light")
+    new_socket(tree, "Key Position", 'INPUT', 'NodeSocketVector', (0.0, 0.0, 10.0), description="Position of a point key light")
+    new_socket(tree, "Key Is Sun", 'INPUT', 'NodeSocketFloat', 1.0, 0.0, 1.0, "1: Key Direction, 0: Key Position")
+    new_socket(tree, "Key Color", 'INPUT', 'NodeSocketColor', (1.0, 1.0, 1.0, 1.0), description="Key light colour × strength")
+    if per_light:
+        new_socket(tree, "Per-Light", 'OUTPUT', 'NodeSocketShader', description="Every light, EEVEE (Blender 5.x)")
+    new_socket(tree, "Key Light", 'OUTPUT', 'NodeSocketShader', description="The key light + ambient (Cycles, older Blender)")
+    new_socket(tree, "Albedo", 'OUTPUT', 'NodeSocketColor')
+
+
+def _scatter_setup(g: Graph, bundle, images, t, interpolation):
+    """Atlas coordinates of every scatter region (or None without the product)."""
+    entry = bundle.products.get("scatter_regions")
+    if entry is None:
+        return None
+    centres = entry["centres"]
+    k = len(centres)
+    rows, cols = bundle.tile["resolution"]
+    ncol = int(math.ceil(math.sqrt(k)))
+    nrow = int(math.ceil(k / ncol))
+    lo = (0.5 / cols, 0.5 / rows, 0.0)
+    hi = (1 - 0.5 / cols, 1 - 0.5 / rows, 0.0)
+    tc = g.vmath('MINIMUM', g.vmath('MAXIMUM', t, lo), hi)
+    taps = []
+    for i in range(k):
+        r, q = divmod(i, ncol)
+        uv = g.vmath('MULTIPLY_ADD', tc, (1.0 / ncol, 1.0 / nrow, 0.0), (q / ncol, r / nrow, 0.0))
+        col, _ = g.texture(images[entry["file"]], uv, interpolation=interpolation,
+                           extension='EXTEND', label=f"scatter {i}")
+        taps.append((tuple(float(x) for x in centres[i]), col))
+    return float(entry["exponent"]), taps
+
+
+def _radiance(g: Graph, e_data, l, e_cos, e):
+    """E·cos·f·σ + E·I for one light direction ``l`` (world): a colour socket."""
+    (T, B, N, n, v, ndv, vmask, lambert, ks, exponent, blinn, norm, e0, e1, softness, scatter) = e_data
+    ndl = g.dot(n, l)
+    ldv = g.dot(l, v)
+    c_ph = g.sub(g.mul(g.mul(ndl, ndv), 2.0), ldv)
+    c_bl = g.div(g.add(ndl, ndv), g.math('SQRT', g.maximum(g.add(g.mul(ldv, 2.0), 2.0), 1e-12)))
+    cc = g.mix(c_ph, c_bl, blinn)
+    lobe = g.mul(g.mul(norm, g.math('POWER', g.maximum(cc, 0.0), exponent)), vmask)
+    f = g.vadd(lambert, g.mul(ks, lobe))
+    # Ellipse test (eqs. 6.1-6.3) in the tangent plane.
+    lx, ly, lz = g.dot(l, T), g.dot(l, B), g.dot(l, N)
+    cx, cy, r1 = g.separate(e0)
+    ax, ay, r2 = g.separate(e1)
+    dx, dy = g.sub(lx, cx), g.sub(ly, cy)
+    px = g.add(g.mul(ax, dx), g.mul(ay, dy))
+    py = g.sub(g.mul(ax, dy), g.mul(ay, dx))
+    q = g.sub(g.sub(1.0, g.div(g.mul(px, px), g.maximum(g.mul(r1, r1), 1e-12))),
+              g.div(g.mul(py, py), g.maximum(g.mul(r2, r2), 1e-12)))
+    sigma = g.mul(g.math('MULTIPLY_ADD', q, g.div(1.0, softness), 0.5, clamp=True), g.gt(lz, 0.0))
+    out = g.scale(g.vmul(f, e_cos), sigma)
+    if scatter is not None:
+        exponent_r, taps = scatter
+        lt = g.combine(lx, ly, lz)
+        acc = wsum = None
+        for centre, col in taps:
+            w = g.math('POWER', g.maximum(g.dot(lt, centre), 0.0), exponent_r)
+            term = g.scale(col, w)
+            acc = term if acc is None else g.vadd(acc, term)
+            wsum = w if wsum is None else g.add(wsum, w)
+        ind = g.scale(acc, g.div(1.0, g.maximum(wsum, 1e-12)))
+        out = g.vadd(out, g.vmul(ind, e))
+    return out

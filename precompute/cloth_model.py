@@ -1,0 +1,268 @@
+"""The garment shading model of Loomlight's node groups, evaluated on the CPU.
+
+The add-on's node groups (``addon/nodes_heightfield.py``, ``addon/lod.py``)
+evaluate exactly the formulas below per pixel; this module evaluates the
+same formulas with numpy, so renders can be checked against it
+(``tests/addon/test_cloth_gpu.py``) and pipelines can shade without Blender.
+
+Heightfield cloth (thesis 6.3, 6.5), per pixel with garment UV ``uv``:
+
+* tile coordinate ``t = fract(uv · tiling)``; the bundle maps are sampled at
+  t (``"closest"`` texel or ``"linear"`` with wrap-around; the region atlas
+  is clamped to half a texel inside its tiles);
+* tangent frame (T, B, N) of the UV map, N the macro normal; light ``l`` and
+  view ``v`` are given in that frame (unit vectors);
+* bump normal ``n = normalize(s·n_x, s·n_y, n_z)`` from ``normals.exr``
+  (s = Strength);
+* micro BRDF (``microbrdf.py``): ``f = [n·v>0]·albedo/π + ks·lobe`` with the
+  normalized Phong or Blinn–Phong lobe of the texel, zero unless n·l, n·v > 0;
+* ellipse shadow (eqs. 6.1–6.3) of the light projected into the tangent
+  plane, with a soft edge of width ``softness`` around the test's zero:
+  ``q = 1 − l'_x²/r1² − l'_y²/r2²``, ``σ = [l_z>0]·clamp(q/softness + ½, 0, 1)``;
+* indirect light from the scatter regions: ``I = Σ_k w_k(l) I_k`` with
+  normalized cosine-power weights (``scatter_regions.py``);
+* radiance ``L = tint · (E · (f · max(n·l, 0) · σ + I) + ambient · albedo)``
+  for a distant light of irradiance E (RGB; a Blender sun of strength S and
+  colour C has E = S·C).
+
+BRDF level (thesis 6.1, 6.5: the same bundle for distant objects): the
+bundle's BRDF table averaged over azimuths into an isotropic table
+``F(cos θ_l, cos θ_v)`` on an S×S grid (texel centres at (i+½)/S, bilinear,
+clamped), ``L = tint · (E · F · max(l_z, 0) + ambient · mean albedo)``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Optional
+
+import numpy as np
+
+from .errors import InputError
+
+#: Default width of the soft edge of the ellipse test (in units of q).
+DEFAULT_SOFTNESS = 0.05
+#: Side of the isotropic BRDF-level table.
+LOD_TABLE_SIZE = 8
+INTERPOLATIONS = ("closest", "linear")
+
+
+# ------------------------------------------------------------------ sampling
+def _texel_closest(t: np.ndarray, size: int) -> np.ndarray:
+    return np.mod(np.floor(t * size).astype(np.int64), size)
+
+
+def sample(image: np.ndarray, t: np.ndarray, interpolation: str = "closest") -> np.ndarray:
+    """Sample an (H,W,C) bottom-up map at tile coordinates t (...,2) with wrap-around → (...,C)."""
+    h, w = image.shape[:2]
+    if interpolation == "closest":
+        return image[_texel_closest(t[..., 1], h), _texel_closest(t[..., 0], w)]
+    if interpolation != "linear":
+        raise InputError(f"interpolation must be one of {INTERPOLATIONS}, got {interpolation!r}")
+    x = t[..., 0] * w - 0.5
+    y = t[..., 1] * h - 0.5
+    x0, y0 = np.floor(x), np.floor(y)
+    fx, fy = (x - x0)[..., None], (y - y0)[..., None]
+    x0, y0 = x0.astype(np.int64), y0.astype(np.int64)
+    xs, ys = np.mod([x0, x0 + 1], w), np.mod([y0, y0 + 1], h)
+    a = image[ys[0], xs[0]] * (1 - fx) + image[ys[0], xs[1]] * fx
+    b = image[ys[1], xs[0]] * (1 - fx) + image[ys[1], xs[1]] * fx
+    return a * (1 - fy) + b * fy
+
+
+def sample_extend(image: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """Bilinear sample of an (H,W,C) map at t (...,2), clamped at the borders (Blender's EXTEND)."""
+    h, w = image.shape[:2]
+    x = np.clip(t[..., 0] * w - 0.5, 0, w - 1)
+    y = np.clip(t[..., 1] * h - 0.5, 0, h - 1)
+    x0 = np.minimum(np.floor(x).astype(np.int64), w - 1)
+    y0 = np.minimum(np.floor(y).astype(np.int64), h - 1)
+    x1, y1 = np.minimum(x0 + 1, w - 1), np.minimum(y0 + 1, h - 1)
+    fx, fy = (x - x0)[..., None], (y - y0)[..., None]
+    a = image[y0, x0] * (1 - fx) + image[y0, x1] * fx
+    b = image[y1, x0] * (1 - fx) + image[y1, x1] * fx
+    return a * (1 - fy) + b * fy
+
+
+def tile_coordinates(uv, tiling: float = 1.0) -> np.ndarray:
+    """``fract(uv · tiling)``: (...,2) float64."""
+    s = np.asarray(uv, dtype=np.float64) * float(tiling)
+    return s - np.floor(s)
+
+
+def pixel_uvs(width: int, height: int, uv_min=(0.0, 0.0), uv_max=(1.0, 1.0)) -> np.ndarray:
+    """UVs of the pixel centres of an image covering [uv_min, uv_max], row 0 at the bottom → (H,W,2)."""
+    u = uv_min[0] + (np.arange(width) + 0.5) / width * (uv_max[0] - uv_min[0])
+    v = uv_min[1] + (np.arange(height) + 0.5) / height * (uv_max[1] - uv_min[1])
+    return np.stack(np.meshgrid(u, v), axis=-1)
+
+
+def _unit(v) -> np.ndarray:
+    v = np.asarray(v, dtype=np.float64)
+    n = np.linalg.norm(v)
+    if not n > 0:
+        raise InputError("directions must be non-zero vectors")
+    return v / n
+
+
+# ------------------------------------------------------------------ the model
+@dataclass(frozen=True)
+class HeightfieldCloth:
+    """The maps the heightfield-cloth node group samples (see the module docstring).
+
+    Attributes
+    ----------
+    normals : (H,W,3) float32
+    albedo : (H,W,3) float32
+    specular, exponent : (H,W) float32
+    blinn : (H,W) float32
+        1 for Blinn–Phong, 0 for Phong.
+    ellipse0, ellipse1 : (H,W,3) float32
+        (c_x, c_y, r1), (a_x, a_y, r2).
+    centres : (K,3) float64 or None
+        Scatter-region centres (None: no indirect light).
+    exponent_regions : float
+    scatter : (K,H,W,3) float32 or None
+    """
+
+    normals: np.ndarray
+    albedo: np.ndarray
+    specular: np.ndarray
+    exponent: np.ndarray
+    blinn: np.ndarray
+    ellipse0: np.ndarray
+    ellipse1: np.ndarray
+    centres: Optional[np.ndarray] = None
+    exponent_regions: float = 8.0
+    scatter: Optional[np.ndarray] = None
+
+    @classmethod
+    def from_bundle(cls, b) -> "HeightfieldCloth":
+        """The maps of a bundle, read exactly as the add-on loads them (normals not renormalized)."""
+        from .bundle import BundleError
+
+        prods = b.products
+        for name in ("normals", "material", "shadow_ellipses"):
+            if name not in prods:
+                raise BundleError(f"{b.path}: bundle has no {name!r} product, needed for heightfield cloth")
+        normals = b._read(prods["normals"]["file"])[..., :3]
+        mat = b._read(prods["material"]["file"])
+        lobe = b._read(prods["material"]["lobe_file"])
+        e0 = b._read(prods["shadow_ellipses"]["files"][0])[..., :3]
+        e1 = b._read(prods["shadow_ellipses"]["files"][1])[..., :3]
+        centres = scatter = None
+        m = 8.0
+        if "scatter_regions" in prods:
+            sr = b.scatter_regions
+            centres, scatter, m = sr.centres, sr.maps, sr.exponent
+        return cls(normals=normals, albedo=mat[..., :3], specular=mat[..., 3], exponent=lobe[..., 0],
+                   blinn=(lobe[..., 1] > 0.5).astype(np.float32), ellipse0=e0, ellipse1=e1,
+                   centres=centres, exponent_regions=float(m), scatter=scatter)
+
+    @property
+    def shape(self) -> tuple:
+        return self.normals.shape[:2]
+
+    def mean_albedo(self) -> np.ndarray:
+        return self.albedo.reshape(-1, 3).mean(axis=0)
+
+    def shade(self, uv, light, view, irradiance=(1.0, 1.0, 1.0), *, tiling: float = 1.0,
+              strength: float = 1.0, tint=(1.0, 1.0, 1.0), ambient=(0.0, 0.0, 0.0),
+              softness: float = DEFAULT_SOFTNESS, interpolation: str = "closest",
+              indirect: bool = True) -> np.ndarray:
+        """Linear RGB radiance (...,3) float64 at garment UVs ``uv`` (...,2).
+
+        ``light`` and ``view`` are directions in the tangent frame of the UV
+        map (normalized here); ``irradiance`` is E (RGB).
+        """
+        l, v = _unit(light), _unit(view)
+        t = tile_coordinates(uv, tiling)
+        pick = lambda img: sample(np.asarray(img, dtype=np.float64), t, interpolation)  # noqa: E731
+        nr = pick(self.normals)
+        n = np.stack([nr[..., 0] * strength, nr[..., 1] * strength, nr[..., 2]], axis=-1)
+        n = n / np.maximum(np.linalg.norm(n, axis=-1, keepdims=True), 1e-30)
+        albedo = pick(self.albedo)
+        ks = pick(self.specular[..., None])[..., 0]
+        ex = pick(self.exponent[..., None])[..., 0]
+        bl = pick(self.blinn[..., None])[..., 0]
+        ndl, ndv, ldv = n @ l, n @ v, float(l @ v)
+        f = albedo / np.pi * (ndv > 0)[..., None] + (ks * lobe(ndl, ndv, ldv, ex, bl))[..., None]
+        sigma = ellipse_shadow(pick(self.ellipse0), pick(self.ellipse1), l, softness)
+        direct = f * (np.maximum(ndl, 0.0) * sigma)[..., None]
+        total = direct
+        if indirect and self.scatter is not None:
+            total = total + self.indirect(t, l, interpolation)
+        e = np.asarray(irradiance, dtype=np.float64)
+        return np.asarray(tint, dtype=np.float64) * (e * total + np.asarray(ambient, dtype=np.float64) * albedo)
+
+    def indirect(self, t: np.ndarray, light: np.ndarray, interpolation: str = "closest") -> np.ndarray:
+        """Σ_k w_k(l) I_k at tile coordinates t (...,2) → (...,3) float64."""
+        from .scatter_regions import weights
+
+        w = weights(light, self.centres, self.exponent_regions)
+        h, wd = self.shape
+        # The atlas is clamped half a texel inside each tile, as in the node group.
+        tc = np.stack([np.clip(t[..., 0], 0.5 / wd, 1 - 0.5 / wd), np.clip(t[..., 1], 0.5 / h, 1 - 0.5 / h)], -1)
+        out = 0.0
+        for k, wk in enumerate(w):
+            if wk > 0:
+                img = self.scatter[k].astype(np.float64)
+                val = sample(img, tc, interpolation) if interpolation == "closest" else sample_extend(img, tc)
+                out = out + wk * val
+        return np.broadcast_to(out, t.shape[:-1] + (3,)) if np.ndim(out) == 0 else out
+
+
+def lobe(ndl, ndv, ldv, exponent, blinn) -> np.ndarray:
+    """Normalized Phong (blinn=0) / Blinn–Phong (blinn=1) lobe without ks, as the nodes compute it."""
+    ndl, ndv = np.asarray(ndl, np.float64), np.asarray(ndv, np.float64)
+    c_ph = 2.0 * ndl * ndv - ldv
+    c_bl = (ndl + ndv) / np.sqrt(max(2.0 + 2.0 * ldv, 1e-12))
+    c = c_ph + (c_bl - c_ph) * blinn
+    norm = (exponent + 2.0) / (2 * np.pi) + ((exponent + 8.0) / (8 * np.pi) - (exponent + 2.0) / (2 * np.pi)) * blinn
+    return norm * np.maximum(c, 0.0) ** exponent * ((ndl > 0) & (ndv > 0))
+
+
+def ellipse_shadow(e0: np.ndarray, e1: np.ndarray, light: np.ndarray, softness: float = DEFAULT_SOFTNESS):
+    """Soft ellipse test of eqs. 6.1–6.3 for a light in the tangent frame → (...) float64 in [0, 1]."""
+    dx = light[0] - e0[..., 0]
+    dy = light[1] - e0[..., 1]
+    ax, ay = e1[..., 0], e1[..., 1]
+    lx = ax * dx + ay * dy
+    ly = -ay * dx + ax * dy
+    r1 = np.maximum(e0[..., 2] ** 2, 1e-12)
+    r2 = np.maximum(e1[..., 2] ** 2, 1e-12)
+    q = 1.0 - lx * lx / r1 - ly * ly / r2
+    return np.clip(q / softness + 0.5, 0.0, 1.0) * (light[2] > 0)
+
+
+# ------------------------------------------------------------------ BRDF level
+def brdf_lod_table(table, size: int = LOD_TABLE_SIZE, width: float = 0.15) -> np.ndarray:
+    """Azimuth-averaged BRDF table → (S,S,3) float32, row = cos θ_l bin, column = cos θ_v bin.
+
+    Gaussian-weighted average (in cos θ, width ``width``) of the bundle's
+    BRDF samples (``Bundle.brdf``: lights (L,3), views (V,3), values (L,V,3)).
+    """
+    cl = np.clip(np.asarray(table.lights)[:, 2], 0, 1)
+    cv = np.clip(np.asarray(table.views)[:, 2], 0, 1)
+    grid = (np.arange(size) + 0.5) / size
+    kl = np.exp(-((cl[None, :] - grid[:, None]) / width) ** 2)  # (S,L)
+    kv = np.exp(-((cv[None, :] - grid[:, None]) / width) ** 2)  # (S,V)
+    num = np.einsum("il,jv,lvc->ijc", kl, kv, np.asarray(table.values, dtype=np.float64))
+    den = np.einsum("il,jv->ij", kl, kv)[..., None]
+    return (num / np.maximum(den, 1e-30)).astype(np.float32)
+
+
+def shade_brdf_level(lod: np.ndarray, light, view, irradiance=(1.0, 1.0, 1.0), *, tint=(1.0, 1.0, 1.0),
+                     ambient=(0.0, 0.0, 0.0), albedo=(0.0, 0.0, 0.0)) -> np.ndarray:
+    """Radiance (3,) of the BRDF-level material for a light and view in the tangent frame."""
+    l, v = _unit(light), _unit(view)
+    f = sample_extend(np.asarray(lod, dtype=np.float64), np.array([max(v[2], 0.0), max(l[2], 0.0)]))
+    e = np.asarray(irradiance, dtype=np.float64)
+    return np.asarray(tint, dtype=np.float64) * (e * f * max(l[2], 0.0) + np.asarray(ambient) * np.asarray(albedo))
+
+
+# ------------------------------------------------------------------ display
+def to_srgb(linear) -> np.ndarray:
+    """Linear Rec.709 → sRGB-encoded values in [0, 1] (Blender's "Standard" view transform)."""
+    x = np.clip(np.asarray(linear, dtype=np.float64), 0.0, 1.0)
+    return np.where(x <= 0.0031308, 12.92 * x, 1.055 * np.power(x, 1 / 2.4) - 0.055)

@@ -1,0 +1,102 @@
+"""Helpers of the cloth-material tests: a tiny preset, a scene with a plane, a camera and a sun."""
+
+import math
+from pathlib import Path
+
+import bpy
+
+REPO = Path(__file__).resolve().parents[2]
+
+TINY_PRESET = """\
+schema = 1
+name = "tiny-weave"
+
+[heightfield]
+generator = "weave"
+resolution = [16, 16]
+extent = [1.0, 1.0]
+periodic = true
+
+[heightfield.weave]
+pattern = [[1, 0], [0, 1]]
+yarn_width = 0.8
+yarn_height = 0.25
+crimp = 0.5
+
+[[materials]]
+name = "warp"
+albedo = [0.80, 0.74, 0.62]
+specular = 0.05
+exponent = 20.0
+lobe = "phong"
+
+[[materials]]
+name = "weft"
+albedo = [0.10, 0.16, 0.42]
+specular = 0.05
+exponent = 20.0
+lobe = "blinn-phong"
+
+[bake]
+directions = 48
+bounces = 2
+brdf_lights = 8
+brdf_views = 8
+"""
+
+
+def write_tiny_preset(folder: Path) -> Path:
+    p = Path(folder) / "tiny-weave.toml"
+    p.write_text(TINY_PRESET, encoding="utf-8")
+    return p
+
+
+def bake_tiny(folder: Path) -> Path:
+    """Bake the tiny preset with the backend (no Blender) → bundle path."""
+    from loomlight.precompute import pipeline
+
+    return pipeline.bake_preset(write_tiny_preset(folder), Path(folder) / "tiny-weave.loom")
+
+
+def plane_scene(size: int = 32, sun_rotation=(55.0, 0.0, 40.0), strength: float = 2.5, engine='BLENDER_EEVEE'):
+    """A 2×2 plane (UVs 0..1) filling an orthographic camera looking down, a sun, a black world."""
+    scene = bpy.context.scene
+    scene.render.engine = engine
+    scene.render.resolution_x = scene.render.resolution_y = size
+    scene.render.resolution_percentage = 100
+    scene.render.dither_intensity = 0.0
+    scene.render.image_settings.file_format = 'PNG'
+    scene.view_settings.view_transform = 'Standard'
+    scene.view_settings.look = 'None'
+    scene.view_settings.exposure = 0.0
+    scene.view_settings.gamma = 1.0
+    scene.eevee.taa_render_samples = 1
+    world = bpy.data.worlds.new("black")
+    world.node_tree.nodes["Background"].inputs[0].default_value = (0.0, 0.0, 0.0, 1.0)
+    scene.world = world
+    bpy.ops.mesh.primitive_plane_add(size=2)
+    plane = bpy.context.object
+    cam = bpy.data.objects.new("camera", bpy.data.cameras.new("camera"))
+    scene.collection.objects.link(cam)
+    cam.data.type = 'ORTHO'
+    cam.data.ortho_scale = 2.0
+    cam.location = (0.0, 0.0, 5.0)
+    scene.camera = cam
+    sun = bpy.data.objects.new("sun", bpy.data.lights.new("sun", 'SUN'))
+    scene.collection.objects.link(sun)
+    sun.data.energy = strength
+    sun.data.angle = 0.0
+    sun.rotation_euler = tuple(math.radians(a) for a in sun_rotation)
+    bpy.context.view_layer.update()
+    return plane, sun
+
+
+def render_png(path: Path):
+    """Render the scene to ``path`` and return the pixels, (H,W,3) float, row 0 at the bottom."""
+    import OpenImageIO as oiio
+
+    scene = bpy.context.scene
+    scene.render.filepath = str(path)
+    bpy.ops.render.render(write_still=True)
+    buf = oiio.ImageBuf(str(path))
+    return buf.get_pixels(oiio.FLOAT)[::-1, :, :3]
