@@ -6,6 +6,8 @@ VENV    ?= .venv
 PY      := $(VENV)/bin/python
 VENV311 ?= .venv311
 PY311   := $(VENV311)/bin/python
+VENV45  ?= .venv45
+PY45    := $(VENV45)/bin/python
 
 # Python 3.13 (bpy 5.3 needs exactly 3.13): from PATH, else from pyenv.
 PYTHON313 ?= $(shell tools/find_python.sh 3.13)
@@ -15,7 +17,7 @@ PYTHON311 ?= $(shell tools/find_python.sh 3.11)
 PRESET  ?= presets/plain-weave.toml
 DEMO    ?= out/plain-weave.loom
 
-.PHONY: help venv venv311 test test-backend test-backend-311 test-addon demo bench extension clean
+.PHONY: help venv venv311 venv45 test-blender45 test test-backend test-backend-311 test-addon demo bench extension clean
 
 help:
 	@echo "make demo       bake $(PRESET) into $(DEMO) and write its contact sheet"
@@ -38,10 +40,18 @@ $(VENV311)/.installed: requirements.txt
 	$(PY311) -m pip install --quiet -r requirements.txt pytest==9.2.0
 	touch $@
 
+$(VENV45)/.installed: requirements-bpy45.txt
+	@test -n "$(PYTHON311)" || { echo "error: Python 3.11 not found on PATH or through pyenv" >&2; exit 2; }
+	test -x $(PY45) || $(PYTHON311) -m venv $(VENV45)
+	$(PY45) -m pip install --quiet --upgrade pip
+	$(PY45) -m pip install --quiet -r requirements-bpy45.txt
+	touch $@
+
 venv: $(VENV)/.installed
 venv311: $(VENV311)/.installed
+venv45: $(VENV45)/.installed
 
-test: test-backend test-backend-311 test-addon
+test: test-backend test-backend-311 test-addon test-blender45
 
 test-backend: venv
 	$(PY) -m pytest tests/precompute
@@ -52,9 +62,14 @@ test-backend-311: venv311
 test-addon: venv
 	$(PY) -m pytest tests/addon
 
+# Smoke run on Blender 4.5 LTS (Python 3.11): install the zip, bake, both node groups, one EEVEE render.
+test-blender45: venv45
+	$(PY45) -m pytest tests/blender45
+
 demo: venv
 	mkdir -p $(dir $(DEMO))
 	$(PY) -m precompute bake $(PRESET) --out $(DEMO) --force --contact-sheet $(DEMO:.loom=-contact.png)
+	$(PY) tools/render_preview.py $(DEMO) out/preview.png
 
 bench: venv
 	$(PY) -m precompute.bench heightfield

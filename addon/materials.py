@@ -117,6 +117,9 @@ def build_brdf_material(b, scene, *, name=None, key_light=None):
 
 
 def _fill(mat, group, far_group, scene, key_light, opts) -> None:
+    if mat.node_tree is None:
+        # Blender < 5.0 creates materials without a node tree until asked.
+        mat.use_nodes = True
     tree = mat.node_tree
     if tree.animation_data is not None:
         for fc in list(tree.animation_data.drivers):

@@ -1,0 +1,115 @@
+"""Blender 4.5 LTS smoke run: install the zip, register, bake, build both node groups, one EEVEE render.
+
+Blender 4.5 has no per-light shader nodes, so the cloth materials must come
+up in the key-light mode; the render must show the lit cloth (not black, not
+the pink of a failed shader).
+"""
+
+import math
+import subprocess
+import sys
+import time
+import tomllib
+from pathlib import Path
+
+import bpy  # noqa: I001 - bpy first: it puts addon_utils on sys.path
+import addon_utils
+import numpy as np
+import pytest
+
+REPO = Path(__file__).resolve().parents[2]
+MANIFEST = tomllib.loads((REPO / "blender_manifest.toml").read_text(encoding="utf-8"))
+ADDON = "bl_ext.user_default." + MANIFEST["id"]
+
+
+def _raise(ex):
+    raise ex
+
+
+@pytest.fixture(scope="module")
+def installed(tmp_path_factory):
+    out = tmp_path_factory.mktemp("dist")
+    proc = subprocess.run([sys.executable, str(REPO / "tools" / "build_extension.py"), "--platform", "linux-x64",
+                           "--output-dir", str(out)], capture_output=True, text=True, timeout=900)
+    assert proc.returncode == 0, proc.stderr
+    zip_path = Path(proc.stdout.split()[0])
+    assert bpy.ops.extensions.package_install_files(
+        filepath=str(zip_path), repo="user_default", enable_on_install=True) == {'FINISHED'}
+    assert ADDON in bpy.context.preferences.addons
+    yield sys.modules[ADDON]
+    addon_utils.disable(ADDON, default_set=True, handle_error=_raise)
+
+
+def test_version_is_45():
+    assert bpy.app.version[:2] == (4, 5)
+    assert sys.version_info[:2] == (3, 11)
+
+
+def test_register_unregister_twice(installed):
+    for _ in range(2):
+        addon_utils.disable(ADDON, default_set=True, handle_error=_raise)
+        assert not hasattr(bpy.types, "LOOMLIGHT_OT_apply_material")
+        addon_utils.enable(ADDON, default_set=True, handle_error=_raise)
+        assert hasattr(bpy.types, "LOOMLIGHT_OT_apply_material")
+
+
+def _scene(size=32):
+    bpy.ops.wm.read_homefile(use_empty=True)
+    scene = bpy.context.scene
+    scene.render.engine = 'BLENDER_EEVEE_NEXT' if 'BLENDER_EEVEE_NEXT' in {
+        e.identifier for e in bpy.types.RenderSettings.bl_rna.properties['engine'].enum_items} else 'BLENDER_EEVEE'
+    scene.render.resolution_x = scene.render.resolution_y = size
+    scene.render.resolution_percentage = 100
+    scene.view_settings.view_transform = 'Standard'
+    scene.eevee.taa_render_samples = 1
+    bpy.ops.mesh.primitive_plane_add(size=2)
+    plane = bpy.context.object
+    cam = bpy.data.objects.new("camera", bpy.data.cameras.new("camera"))
+    scene.collection.objects.link(cam)
+    cam.data.type = 'ORTHO'
+    cam.data.ortho_scale = 2.0
+    cam.location = (0.0, 0.0, 5.0)
+    scene.camera = cam
+    sun = bpy.data.objects.new("sun", bpy.data.lights.new("sun", 'SUN'))
+    scene.collection.objects.link(sun)
+    sun.data.energy = 3.0
+    sun.rotation_euler = (math.radians(40.0), 0.0, math.radians(30.0))
+    bpy.context.view_layer.update()
+    return scene, plane, sun
+
+
+def test_bake_build_groups_and_render(installed, tmp_path):
+    scene, plane, sun = _scene()
+    s = scene.loomlight
+    preset = tmp_path / "smoke.toml"
+    preset.write_text((REPO / "tests" / "blender45" / "smoke.toml").read_text())
+    s.preset_file = str(preset)
+    s.output = str(tmp_path / "smoke.loom")
+    t0 = time.perf_counter()
+    assert bpy.ops.loomlight.bake() == {'FINISHED'}
+    print(f"bake: {time.perf_counter() - t0:.1f} s")
+    assert (tmp_path / "smoke.loom" / "bundle.json").is_file()
+    plane.select_set(True)
+    bpy.context.view_layer.objects.active = plane
+    if hasattr(s, "key_light"):
+        s.key_light = sun
+    assert bpy.ops.loomlight.apply_material() == {'FINISHED'}
+    groups = {g.name for g in bpy.data.node_groups}
+    assert any("heightfield" in g.lower() for g in groups), groups
+    n_groups = len(bpy.data.node_groups)
+    assert bpy.ops.loomlight.apply_material() == {'FINISHED'}  # idempotent
+    assert len(bpy.data.node_groups) == n_groups
+    assert bpy.ops.loomlight.apply_material(kind='BRDF') == {'FINISHED'}
+    assert bpy.ops.loomlight.apply_material() == {'FINISHED'}
+    # One EEVEE render with the heightfield cloth (key-light mode on 4.5).
+    scene.render.filepath = str(tmp_path / "smoke.png")
+    t0 = time.perf_counter()
+    bpy.ops.render.render(write_still=True)
+    print(f"EEVEE render: {time.perf_counter() - t0:.1f} s")
+    img = bpy.data.images.load(str(tmp_path / "smoke.png"))
+    px = np.array(img.pixels[:], dtype=np.float32).reshape(img.size[1], img.size[0], img.channels)[..., :3]
+    mean = px.reshape(-1, 3).mean(axis=0)
+    assert px.max() > 0.05, "render is black"
+    pink = (mean[0] > 0.8) & (mean[2] > 0.8) & (mean[1] < 0.2)
+    assert not pink, "shader failed to compile (pink)"
+    assert px.std() > 1e-3, "render is flat: no cloth structure"
