@@ -154,12 +154,23 @@ def print_heightfield(res: dict, out=sys.stdout) -> None:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m precompute.bench", description=__doc__.split("\n")[0])
-    ap.add_argument("suite", choices=("heightfield",), nargs="?", default="heightfield")
+    ap.add_argument("suite", choices=("heightfield", "geometry", "mesh"), nargs="?", default="heightfield")
     ap.add_argument("--repeat", type=int, default=3, help="runs per figure; the best is reported")
     ap.add_argument("--json", metavar="FILE", help="also write the figures as JSON")
     args = ap.parse_args(argv)
-    res = run_heightfield(args.repeat)
-    print_heightfield(res)
+    if args.suite == "geometry":
+        from .bench_geometry import print_geometry, run_geometry
+
+        res = run_geometry(args.repeat)
+        print_geometry(res)
+    elif args.suite == "mesh":
+        from .bench_mesh import print_mesh, run_mesh
+
+        res = run_mesh(args.repeat)
+        print_mesh(res)
+    else:
+        res = run_heightfield(args.repeat)
+        print_heightfield(res)
     if args.json:
         with open(args.json, "w", encoding="utf-8") as f:
             json.dump(res, f, indent=2)

@@ -357,6 +357,20 @@ class Bundle:
         )
 
     @cached_property
+    def scatter_regions(self):
+        """:class:`~precompute.scatter_regions.ScatterRegions`: ``centres`` (K,3), ``exponent``, ``maps`` (K,H,W,3)."""
+        from . import scatter_regions
+
+        return scatter_regions.read(self, self._product("scatter_regions"))
+
+    @cached_property
+    def btf(self):
+        """:class:`~precompute.btf.BTF` of a mesh tile: ``lights`` (L,3), ``views`` (V,3), ``images`` (V,L,R,R,4)."""
+        from . import btf
+
+        return btf.read(self, self._product("btf"))
+
+    @cached_property
     def illumination(self) -> list:
         """Baked radiance maps: a list of dicts with ``light``, ``view``, ``direct`` (H,W,3), ``total`` (H,W,3)."""
         p = self._product("illumination")

@@ -1,7 +1,8 @@
 """Command line: ``python -m precompute <command> …``.
 
 Commands: ``bake`` (a preset into a bundle), ``visibility`` and ``brdf`` (a
-heightfield image into a bundle), ``inspect`` (describe a bundle),
+heightfield image into a bundle; ``brdf --mesh`` and ``btf`` a periodic
+mesh tile), ``inspect`` (describe a bundle),
 ``contact-sheet`` (a PNG of a bundle's maps). User errors print one line
 ``error: …`` on stderr and exit with status 2, writing nothing; a cancelled
 job (SIGINT/SIGTERM) exits with 130, also writing nothing.
@@ -89,10 +90,10 @@ def _add_output(p: argparse.ArgumentParser) -> None:
     p.add_argument("--force", action="store_true", help="replace an existing bundle")
 
 
-def _add_heightfield(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--heightfield", required=True, metavar="FILE",
+def _add_heightfield(p: argparse.ArgumentParser, required: bool = True) -> None:
+    p.add_argument("--heightfield", required=required, metavar="FILE",
                    help="height image (EXR heights in scene units; PNG/TIFF scaled by --height-scale)")
-    p.add_argument("--extent", required=True, type=float, nargs=2, metavar=("X", "Y"),
+    p.add_argument("--extent", required=required, type=float, nargs=2, metavar=("X", "Y"),
                    help="tile size in scene units")
     p.add_argument("--height-scale", type=float, default=1.0, help="multiply the image values (default 1)")
     p.add_argument("--directions", type=int, default=128, help="number of directions (default 128)")
@@ -122,15 +123,21 @@ def build_parser() -> argparse.ArgumentParser:
     _add_output(p)
     _add_common(p)
 
-    p = sub.add_parser("brdf", help="the BRDF table of a heightfield image")
-    _add_heightfield(p)
+    p = sub.add_parser("brdf", help="the BRDF (or BSDF) table of a heightfield image or a periodic mesh tile")
+    _add_heightfield(p, required=False)
+    _add_mesh(p, directions=False)
     p.add_argument("--lights", type=int, default=16, help="light directions of the table (default 16)")
     p.add_argument("--views", type=int, default=16, help="view directions of the table (default 16)")
-    p.add_argument("--albedo", type=float, nargs=3, default=(0.8, 0.8, 0.8), metavar=("R", "G", "B"))
-    p.add_argument("--ks", type=float, default=0.0, help="specular coefficient of the micro BRDF")
-    p.add_argument("--exponent", type=float, default=20.0, help="lobe exponent")
-    p.add_argument("--lobe", choices=("phong", "blinn-phong"), default="phong")
-    p.add_argument("--bounces", type=int, default=2, help="scattering bounces (default 2)")
+    _add_micro_brdf(p)
+    _add_output(p)
+    _add_common(p)
+
+    p = sub.add_parser("btf", help="the BTF of a periodic mesh tile (thesis 7.4.2)")
+    _add_mesh(p, directions=True)
+    p.add_argument("--views", type=int, default=40, help="view directions (default 40)")
+    p.add_argument("--lights", type=int, default=40, help="light directions (default 40)")
+    p.add_argument("--res", type=int, default=64, help="pixels per side of each image (default 64)")
+    _add_micro_brdf(p)
     _add_output(p)
     _add_common(p)
 
@@ -141,6 +148,8 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("contact-sheet", help="write a PNG contact sheet of a bundle's maps")
     p.add_argument("bundle", metavar="NAME.loom")
     p.add_argument("--out", required=True, metavar="PNG")
+    from . import cli_model  # the model and preview commands
+    COMMANDS.update(cli_model.add_commands(sub))
     return ap
 
 
@@ -238,10 +247,125 @@ def cmd_brdf(args) -> int:
         raise InputError("--bounces must be >= 0")
     if not all(math.isfinite(x) for x in (*args.albedo, args.ks, args.exponent)):
         raise InputError("--albedo, --ks and --exponent must be finite numbers")
+    if args.mesh is not None and args.heightfield is not None:
+        raise InputError("--mesh and --heightfield are mutually exclusive: give one tile")
+    if args.mesh is not None:
+        return _run_mesh_job(args, ("brdf",), {"brdf_lights": args.lights, "brdf_views": args.views})
+    if args.heightfield is None or args.extent is None:
+        raise InputError("give a tile: --heightfield FILE --extent X Y, or --mesh TILE.ply --period X Y")
+    if args.sphere:
+        raise InputError("--sphere (a BSDF) needs a mesh tile: a heightfield has no transmission")
     materials = [(tuple(args.albedo), args.ks, args.exponent, args.lobe)]
     job = _image_job(args, ("visibility", "shadow_ellipses", "brdf"), materials,
                      {"brdf_lights": args.lights, "brdf_views": args.views, "bounces": args.bounces})
     return _run_image_job(job, args)
+
+
+# ------------------------------------------------------------ mesh tiles (brdf --mesh, btf)
+def _add_micro_brdf(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--albedo", type=float, nargs=3, default=(0.8, 0.8, 0.8), metavar=("R", "G", "B"))
+    p.add_argument("--ks", type=float, default=0.0, help="specular coefficient of the micro BRDF")
+    p.add_argument("--exponent", type=float, default=20.0, help="lobe exponent")
+    p.add_argument("--lobe", choices=("phong", "blinn-phong"), default="phong")
+    p.add_argument("--bounces", type=int, default=2, help="scattering bounces (default 2)")
+
+
+def _add_mesh(p: argparse.ArgumentParser, directions: bool) -> None:
+    required = directions  # btf: the mesh is the only tile; brdf: --mesh or --heightfield
+    p.add_argument("--mesh", required=required, metavar="TILE.ply|TILE.obj",
+                   help="periodic tile mesh (PLY or OBJ, see docs/tile-files.md)")
+    p.add_argument("--period", type=float, nargs=2, metavar=("X", "Y"),
+                   help="tile period in scene units (default: the one recorded in the file)")
+    p.add_argument("--discretization", choices=("vertices", "atlas"), default="vertices",
+                   help="surface samples of the indirect light: vertex table (default) or UV atlas")
+    p.add_argument("--resolution", type=int, default=64, help="atlas texels per side (default 64)")
+    p.add_argument("--max-edge", type=float, metavar="L",
+                   help="vertex table: split mesh edges longer than L first")
+    p.add_argument("--rays", type=int, default=64,
+                   help="brdf: rays per side of the grid over one period per view (default 64)")
+    p.add_argument("--sphere", action="store_true",
+                   help="lights and views over the whole sphere: a BSDF with transmission")
+    p.add_argument("--seed", type=int, default=0, help="jitter of the ray grid (default 0)")
+    if directions:
+        p.add_argument("--directions", type=int, default=128, help="transport directions (default 128)")
+        p.add_argument("--domain", choices=("sphere", "hemisphere"), default="sphere",
+                       help="transport direction set over the sphere or the upper hemisphere")
+        p.add_argument("--method", choices=("fibonacci", "hammersley"), default="fibonacci")
+
+
+def _run_mesh_job(args, products, overrides) -> int:
+    """Read, check and bake a mesh tile given by --mesh (brdf, btf); print the summary."""
+    from . import meshio, pipeline, presets
+    from .errors import InputError
+    from .surface import prepare_mesh
+
+    for flag, v in (("--resolution", args.resolution), ("--rays", args.rays)):
+        if v < 1:
+            raise InputError(f"{flag} must be at least 1")
+    if args.max_edge is not None and not (math.isfinite(args.max_edge) and args.max_edge > 0):
+        raise InputError("--max-edge must be a positive number")
+    if args.seed < 0:
+        raise InputError("--seed must be >= 0")
+    pipeline.check_output(args.out, args.force)
+    mesh = meshio.read_mesh(args.mesh, period=tuple(args.period) if args.period is not None else None)
+    if mesh.period is None:
+        raise InputError(f"{args.mesh}: the file records no period; give --period X Y")
+    mesh, warnings = prepare_mesh(mesh)
+    for w in warnings:
+        print(f"warning: {w}", file=sys.stderr)
+    if mesh.material_count > 1:
+        print(f"warning: the mesh has {mesh.material_count} materials; --albedo/--ks/--exponent apply to all "
+              f"of them (per-material micro BRDFs come from a preset)", file=sys.stderr)
+    material = (tuple(args.albedo), args.ks, args.exponent, args.lobe)
+    settings = presets.BakeSettings().replace(
+        directions=args.directions, direction_domain=args.domain, direction_method=args.method,
+        bounces=args.bounces, seed=args.seed, **overrides,
+    )
+    job = pipeline.MeshBakeJob(
+        name=Path(args.out).stem, mesh=mesh, materials=[material] * max(1, mesh.material_count),
+        settings=settings, products=tuple(products), discretization=args.discretization,
+        resolution=args.resolution, max_edge=args.max_edge, sphere=args.sphere, rays=args.rays,
+        source={"mesh_file": str(Path(args.mesh).absolute())},
+    )
+    path = pipeline.run_mesh_job(job, args.out, force=args.force, progress=_progress(args),
+                                 max_memory=args.max_memory, threads=args.threads)
+    _job_written()
+    _print_mesh_summary(path, args.quiet)
+    return 0
+
+
+def _print_mesh_summary(path: Path, quiet: bool) -> None:
+    from . import bundle
+
+    b = bundle.open(path)
+    t = b.tile
+    parts = [f"wrote {path}", f"mesh of {t['faces']} triangles, period {t['extent'][0]:g}×{t['extent'][1]:g}"]
+    if "brdf" in b.products:
+        p = b.products["brdf"]
+        parts.append(f"{'BSDF' if p.get('sphere') else 'BRDF'} {len(p['lights'])}×{len(p['views'])}, "
+                     f"transparency {min(p['transparency']):.3f}…{max(p['transparency']):.3f}")
+    if "btf" in b.products:
+        p = b.products["btf"]
+        parts.append(f"BTF {len(p['views'])} views × {len(p['lights'])} lights at {p['resolution']}², "
+                     f"mean coverage {p['mean_alpha']:.3f}")
+    parts.append(f"{b.summary()['bytes'] / 2**20:.1f} MiB")
+    print("; ".join(parts))
+    if not quiet:
+        tm = b.manifest["provenance"]["timings"]
+        print("timings: " + ", ".join(f"{k} {v:.2f} s" for k, v in tm.items()))
+
+
+def cmd_btf(args) -> int:
+    from .errors import InputError
+
+    if args.lights < 1 or args.views < 1 or args.res < 1:
+        raise InputError("--lights, --views and --res must be at least 1")
+    if args.bounces < 0:
+        raise InputError("--bounces must be >= 0")
+    if not all(math.isfinite(x) for x in (*args.albedo, args.ks, args.exponent)):
+        raise InputError("--albedo, --ks and --exponent must be finite numbers")
+    return _run_mesh_job(args, ("btf",), {"btf_views": args.views, "btf_lights": args.lights,
+                                          "btf_resolution": args.res})
 
 
 def _short(v):
@@ -284,7 +408,7 @@ def cmd_contact_sheet(args) -> int:
 
 
 COMMANDS = {
-    "bake": cmd_bake, "visibility": cmd_visibility, "brdf": cmd_brdf,
+    "bake": cmd_bake, "visibility": cmd_visibility, "brdf": cmd_brdf, "btf": cmd_btf,
     "inspect": cmd_inspect, "contact-sheet": cmd_contact_sheet,
 }
 

@@ -14,6 +14,7 @@ import os
 import platform
 import time
 from dataclasses import dataclass, field
+from dataclasses import replace as dataclasses_replace
 from pathlib import Path
 from typing import Optional, Sequence
 
@@ -30,6 +31,8 @@ from .transport import Transport, heightfield_lookup
 
 #: Products a bake can make, in the order they are computed.
 PRODUCTS = ("visibility", "shadow_ellipses", "curvature_ellipses", "illumination", "brdf")
+#: Made by every bake unless left out: indirect light per direction region (precompute/scatter_regions.py).
+PRODUCTS = PRODUCTS + ("scatter_regions",)
 
 #: The BRDF table is simulated on the tile resampled to at most this many
 #: texels per side (it is an average over the tile; 64² keeps its cost low).
@@ -205,6 +208,7 @@ def run_job(job: BakeJob, out, *, force: bool = False, progress: Progress = None
     # Progress shares of the stages (rough cost).
     plan = [("visibility", 0.3), ("shadow_ellipses", 0.05), ("curvature_ellipses", 0.1),
             ("illumination", 0.15), ("brdf", 0.35), ("write", 0.05)]
+    plan.insert(-1, ("scatter_regions", 0.1))
     plan = [(k, w) for k, w in plan if k in wanted or k in ("visibility", "write")]
     total_w = sum(w for _, w in plan)
     spans, acc = {}, 0.0
@@ -253,6 +257,17 @@ def run_job(job: BakeJob, out, *, force: bool = False, progress: Progress = None
             maps.append((l, res))
         timings["illumination"] = time.perf_counter() - t0
         del table, tr
+
+    scatter = None
+    if "scatter_regions" in wanted:
+        from . import scatter_regions
+
+        t0 = time.perf_counter()
+        scatter = scatter_regions.bake(
+            vis, brdf, scene, bounces=int(s.bounces),
+            count=int(getattr(s, "scatter_regions", scatter_regions.DEFAULT_COUNT)),
+            progress=stage("scatter_regions"))
+        timings["scatter_regions"] = time.perf_counter() - t0
 
     table_brdf = None
     if "brdf" in wanted:
@@ -319,6 +334,8 @@ def run_job(job: BakeJob, out, *, force: bool = False, progress: Progress = None
                 "bounces": int(s.bounces), "shadows": "rays", "irradiance": 1.0,
                 "environment": list(map(float, s.environment)), "maps": entries,
             }
+        if scatter is not None:
+            products["scatter_regions"] = scatter_regions.write(w, scatter)
         if table_brdf is not None:
             products["brdf"] = {
                 "lights": table_brdf.lights.tolist(), "views": table_brdf.views.tolist(),
@@ -370,6 +387,10 @@ def _settings_dict(s) -> dict:
     from dataclasses import asdict, is_dataclass
 
     d = asdict(s) if is_dataclass(s) else dict(vars(s))
+    # Mesh-only settings (BTF sizes) at their defaults stay out, as in the preset digest.
+    for k, default in getattr(s, "MESH_ONLY", {}).items():
+        if d.get(k) == default:
+            del d[k]
     return {k: (list(v) if isinstance(v, tuple) else v) for k, v in d.items()}
 
 
@@ -394,5 +415,267 @@ def bake_preset(preset, out, *, force: bool = False, progress: Progress = None,
                 max_memory: Optional[float] = None, threads: Optional[int] = None) -> Path:
     """Bake a preset (path or loaded preset) into the bundle ``out``; see :func:`run_job`."""
     check_output(out, force)  # fail before loading or building anything
+    from . import presets
+
+    loaded = presets.load(preset) if isinstance(preset, (str, os.PathLike)) else preset
+    if getattr(loaded, "kind", "heightfield") != "heightfield":
+        # Weave and knit presets are meshes: BRDF table and BTF (thesis 7.4).
+        job = mesh_job_from_preset(loaded)
+        if isinstance(preset, (str, os.PathLike)):
+            job = dataclasses_replace(job, source={**job.source, "preset_file": str(Path(preset).absolute())})
+        return run_mesh_job(job, out, force=force, progress=progress, max_memory=max_memory, threads=threads)
     return run_job(job_from_preset(preset), out, force=force, progress=progress,
                    max_memory=max_memory, threads=threads)
+
+
+# ------------------------------------------------------------ mesh tiles (thesis 7.4)
+#: Products a mesh bake can make: the simulated BRDF/BSDF table (7.4.1) and the BTF (7.4.2).
+MESH_PRODUCTS = ("brdf", "btf")
+
+#: Defaults of the mesh-only bake settings when a settings record lacks them.
+MESH_DEFAULTS = {"btf_views": 40, "btf_lights": 40, "btf_resolution": 64}
+
+
+@dataclass(frozen=True)
+class MeshBakeJob:
+    """A bake of a periodic triangle-mesh tile (a mesh file, a weave or knit preset).
+
+    Attributes
+    ----------
+    name : str
+    mesh : MeshTile
+        Periodic tile; prepared (``surface.prepare_mesh``) by the job.
+    materials : sequence of (albedo, specular, exponent, lobe) or MaterialSpec
+        One per material id of the mesh's faces.
+    settings : BakeSettings-like
+        ``directions``, ``direction_domain``, ``direction_method``,
+        ``bounces``, ``brdf_lights``, ``brdf_views``, ``seed`` and (defaults
+        :data:`MESH_DEFAULTS`) ``btf_views``, ``btf_lights``, ``btf_resolution``.
+    products : tuple of str
+        Which of :data:`MESH_PRODUCTS` to make.
+    discretization : {"vertices", "atlas"}
+        Surface samples of the indirect light: a vertex table (thesis 7.3,
+        the default: tube meshes are fine and uniform) or an atlas (7.2).
+    resolution : int
+        Atlas texels per side.
+    max_edge : float or None
+        Vertex table: split longer edges.
+    sphere : bool
+        BRDF/BTF directions over the whole sphere (a BSDF).
+    rays : int
+        Rays per side of the ray grid of the BRDF table.
+    source : dict
+        Provenance of the inputs.
+    """
+
+    name: str
+    mesh: object
+    materials: Sequence
+    settings: object
+    products: tuple = ("brdf",)
+    discretization: str = "vertices"
+    resolution: int = 64
+    max_edge: Optional[float] = None
+    sphere: bool = False
+    rays: int = 64
+    source: dict = field(default_factory=dict)
+
+
+def _mesh_setting(s, key: str) -> int:
+    return int(getattr(s, key, MESH_DEFAULTS[key]))
+
+
+def estimate_mesh_memory(n_samples: int, n_directions: int, products: Sequence[str], bounces: int, *,
+                         brdf_views: int = 16, rays: int = 64, btf_views: int = 40, btf_lights: int = 40,
+                         btf_resolution: int = 64) -> int:
+    """Rough peak bytes of a mesh bake.
+
+    Per (direction, sample) pair: the surface visibility keeps 18 B, building
+    the lookup table needs about 150 B transiently and keeps 45 B, the
+    transport keeps 24 B per bounce (only when ``bounces`` > 0). Per primary
+    ray of every view about 200 B (hits, normals, radiance); the BTF keeps
+    16 B per pixel and writing it needs 24 B more.
+    """
+    pairs = n_samples * n_directions if bounces > 0 else 0
+    resident = 63 * pairs + 24 * bounces * pairs
+    stages = [150 * pairs]
+    if "brdf" in products:
+        stages.append(200 * rays * rays * brdf_views)
+    if "btf" in products:
+        px = btf_views * btf_lights * btf_resolution * btf_resolution
+        stages.append(200 * btf_resolution * btf_resolution * btf_views + 40 * px)
+    fixed = 120 * 2**20
+    return int(resident + max(stages) + fixed)
+
+
+def _mesh_samples(job: MeshBakeJob) -> int:
+    """Surface samples a job will have (before building the surface)."""
+    if int(job.settings.bounces) == 0:
+        return 0
+    if job.discretization == "atlas":
+        return int(job.resolution) ** 2
+    n = int(job.mesh.n_vertices)
+    if job.max_edge:
+        from .surface import face_areas
+
+        area = float(face_areas(job.mesh.vertices, job.mesh.faces).sum())
+        n = max(n, int(2 * area / (float(job.max_edge) ** 2 * 0.433)))
+    return n
+
+
+def check_mesh_memory(job: MeshBakeJob, max_memory: Optional[float] = None) -> int:
+    """Raise :class:`MemoryBudgetError` if a mesh job's estimate exceeds the budget; return the estimate."""
+    s = job.settings
+    t = _mesh_samples(job)
+    est = estimate_mesh_memory(
+        t, int(s.directions), job.products, int(s.bounces), brdf_views=int(s.brdf_views), rays=int(job.rays),
+        btf_views=_mesh_setting(s, "btf_views"), btf_lights=_mesh_setting(s, "btf_lights"),
+        btf_resolution=_mesh_setting(s, "btf_resolution"),
+    )
+    budget = memory_budget(max_memory)
+    if est > budget:
+        what = f"baking a mesh tile ({t} surface samples × {s.directions} directions"
+        if "btf" in job.products:
+            what += (f", BTF {_mesh_setting(s, 'btf_views')}×{_mesh_setting(s, 'btf_lights')} at "
+                     f"{_mesh_setting(s, 'btf_resolution')}²")
+        raise MemoryBudgetError(est, budget, what + ")")
+    return est
+
+
+def run_mesh_job(job: MeshBakeJob, out, *, force: bool = False, progress: Progress = None,
+                 max_memory: Optional[float] = None, threads: Optional[int] = None) -> Path:
+    """Bake a mesh tile into the bundle ``out``: BRDF/BSDF table and/or BTF (thesis 7.4).
+
+    Stages: prepare the mesh → surface discretization and its visibility
+    (for the indirect light; skipped with 0 bounces) → BRDF table → BTF →
+    bundle. The output and the memory estimate are checked before any work.
+
+    Returns
+    -------
+    Path of the bundle.
+    """
+    from . import btf as btfmod
+    from . import meshgonio
+    from .surface import prepare_mesh
+
+    out = check_output(out, force)
+    s = job.settings
+    unknown = set(job.products) - set(MESH_PRODUCTS)
+    if unknown or not job.products:
+        raise InputError(f"unknown mesh products: {', '.join(sorted(unknown)) or '(none)'}; "
+                         f"use {', '.join(MESH_PRODUCTS)}")
+    if threads is not None and (isinstance(threads, bool) or not isinstance(threads, (int, np.integer))
+                                or threads < 1):
+        raise InputError(f"threads must be a whole number >= 1, got {threads!r}")
+    if job.discretization not in ("atlas", "vertices"):
+        raise InputError(f"unknown discretization {job.discretization!r}; use atlas or vertices")
+    if getattr(job.mesh, "period", None) is None:
+        raise InputError(f"mesh {job.mesh.name!r} has no period; a BRDF or BTF needs a periodic tile")
+    mesh, warnings = prepare_mesh(job.mesh)
+    microbrdf.from_materials(np.asarray(mesh.face_material), job.materials)  # checks every material
+    est = check_mesh_memory(job, max_memory)
+    timings: dict[str, float] = {}
+    stats: dict = {"warnings": list(warnings)}
+    t0 = time.perf_counter()
+    dset = dirmod.make(int(s.directions), s.direction_domain, s.direction_method)
+    timings["directions"] = time.perf_counter() - t0
+    wanted = set(job.products)
+    plan = [("setup", 0.25), ("brdf", 0.3), ("btf", 0.4), ("write", 0.05)]
+    plan = [(k, w) for k, w in plan if k in wanted or k in ("setup", "write")]
+    total_w = sum(w for _, w in plan)
+    spans, acc = {}, 0.0
+    for k, w in plan:
+        spans[k] = (acc / total_w, (acc + w) / total_w)
+        acc += w
+
+    def stage(name):
+        return scaled(progress, *spans[name])
+
+    report(progress, 0.0, "starting")
+    t0 = time.perf_counter()
+    bounces = int(s.bounces)
+    surface = None
+    if bounces > 0:
+        surface = meshgonio.build_surface(mesh, job.discretization, resolution=int(job.resolution),
+                                          max_edge=job.max_edge)
+    g = meshgonio.MeshGonio(mesh, list(job.materials), surface=surface, bounces=bounces, directions=dset,
+                            threads=threads, progress=stage("setup"))
+    timings["setup"] = time.perf_counter() - t0
+    if surface is not None:
+        stats["surface_samples"] = int(np.count_nonzero(surface.valid))
+    seed = int(getattr(s, "seed", 0))
+    table = btf = None
+    if "brdf" in wanted:
+        t0 = time.perf_counter()
+        table = meshgonio.mesh_brdf(mesh, None, int(s.brdf_lights), int(s.brdf_views), sphere=job.sphere,
+                                    res=int(job.rays), seed=seed, gonio=g, progress=stage("brdf"))
+        timings["brdf"] = time.perf_counter() - t0
+    if "btf" in wanted:
+        t0 = time.perf_counter()
+        btf = btfmod.simulate_btf(mesh, None, _mesh_setting(s, "btf_views"), _mesh_setting(s, "btf_lights"),
+                                  res=_mesh_setting(s, "btf_resolution"), sphere=job.sphere, seed=seed, gonio=g,
+                                  progress=stage("btf"))
+        timings["btf"] = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    with BundleWriter(out, force=force) as w:
+        products: dict = {
+            "mesh_materials": {"materials": [_material_dict(m) for m in job.materials],
+                               "names": list(mesh.material_names)},
+        }
+        if table is not None:
+            products["brdf"] = {
+                "lights": table.lights.tolist(), "views": table.views.tolist(),
+                "files": {
+                    "values": w.image("brdf.exr", table.values, dtype="float", channels=["R", "G", "B"]),
+                    "direct": w.image("brdf_direct.exr", table.direct, dtype="float", channels=["R", "G", "B"]),
+                },
+                "transparency": table.transparency.tolist(),
+                "bounces": table.bounces, "shadowing": "rays", "sphere": bool(job.sphere),
+                "rays": int(job.rays), "resolution": list(surface.shape) if surface is not None else None,
+            }
+        if btf is not None:
+            products["btf"] = btfmod.write(w, btf)
+        timings["write"] = time.perf_counter() - t0
+        shape = list(surface.shape) if surface is not None else [0, 0]
+        if len(shape) == 1:
+            shape = [1, shape[0]]
+        manifest = {
+            "name": job.name,
+            "kind": "mesh",
+            "tile": {"resolution": shape, "extent": [float(x) for x in mesh.period], "periodic": True,
+                     "discretization": job.discretization if surface is not None else None,
+                     "vertices": int(mesh.n_vertices), "faces": int(mesh.n_faces),
+                     "z_range": [float(g.z_lo), float(g.z_hi)]},
+            "directions": {"domain": dset.domain, "method": dset.method, "count": len(dset),
+                           "vectors": dset.vectors.tolist()},
+            "products": products,
+            "parameters": {**_settings_dict(s), "discretization": job.discretization,
+                           "atlas_resolution": int(job.resolution), "max_edge": job.max_edge,
+                           "sphere": bool(job.sphere), "rays": int(job.rays),
+                           **{k: _mesh_setting(s, k) for k in MESH_DEFAULTS}},
+            "statistics": stats,
+            "provenance": {
+                "tool": "loomlight", "version": __version__, "seed": seed,
+                "python": platform.python_version(), "numpy": np.__version__,
+                "memory_estimate": est, "timings": {k: round(v, 4) for k, v in timings.items()},
+                **job.source,
+            },
+        }
+        path = w.commit(manifest)
+    try:
+        report(progress, 1.0, f"wrote {path.name}")
+    except CancelledError:
+        pass  # the bundle is complete; a cancel now is too late to undo it
+    return path
+
+
+def mesh_job_from_preset(preset, products: Sequence[str] = MESH_PRODUCTS) -> MeshBakeJob:
+    """A :class:`MeshBakeJob` from a weave or knit preset (path or loaded preset)."""
+    from . import presets
+
+    p = presets.load(preset) if isinstance(preset, (str, os.PathLike)) else preset
+    source = {"preset": p.name, "preset_sha256": p.digest()}
+    if isinstance(preset, (str, os.PathLike)):
+        source["preset_file"] = str(Path(preset).absolute())
+    return MeshBakeJob(name=p.name, mesh=p.mesh(), materials=tuple(p.materials), settings=p.bake,
+                       products=tuple(products), source=source)

@@ -163,7 +163,7 @@ def test_bake_writes_a_bundle_and_prints_a_summary(baked):
     b.verify()
     assert b.name == "tiny"
     assert set(b.products) == {"height", "normals", "material", "visibility", "shadow_ellipses",
-                               "curvature_ellipses", "illumination", "brdf"}
+                               "curvature_ellipses", "illumination", "brdf", "scatter_regions"}
     assert b.height.shape == (16, 16)
     assert b.brdf.values.shape == (2, 2, 3)
 

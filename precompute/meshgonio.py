@@ -1,0 +1,773 @@
+"""Virtual gonioreflectometer for triangle-mesh tiles (thesis 7.4.1).
+
+The thesis renders an orthographic image of one period of the lit micro
+geometry along each view direction, composites copies of it so that
+neighbouring periods occlude each other (Fig. 7.6), and averages the area
+one copy covers. Here the orthographic image is a grid of parallel rays
+traced through the periodic Embree scene of :class:`~precompute.raycast.TileScene`:
+a ray that leaves the 3×3 block through a side re-enters through the
+opposite one, so occlusion by any neighbouring period is exact.
+
+For a view direction v (toward the viewer) the rays run along −v through a
+stratified, jittered R×R grid (``supersample``² rays per cell) of points of
+a *reference plane* z = z_ref covering exactly one period, so every ray
+stands for the same area of the macro surface. Each ray either hits the
+micro geometry or passes through the tile:
+
+* the radiance it carries back toward v is the **direct** light at the hit
+  point itself — the micro BRDF at the hit with the interpolated normal,
+  ⟨n, l⟩⁺ and a shadow ray toward the light through the periodic scene —
+  plus the **indirect** light of the Method of Dependent Tests
+  (:class:`~precompute.transport.Transport` over the surface discretization
+  of :mod:`precompute.surface`), read at the hit through
+  ``Surface.locate`` (bilinear in an atlas, barycentric over vertices);
+* a ray that passes through counts toward the **transparency** of v: the
+  fraction of the period's rays that leave the slab on the far side (the
+  thesis's alpha mask). Coverage is 1 − transparency.
+
+The BRDF sample is the mean radiance of all of the period's rays (passing
+rays carry none) over the irradiance the light puts on the macro surface,
+
+    f(l, v) = mean_rays L(ray) / (E |l_z|)      (E = 1, 1/sr, cos θ_l not included),
+
+so a flat Lambertian plane gives exactly albedo/π (every ray hits, the
+direct term is evaluated at the hit, no interpolation). With ``sphere``
+lights and views cover the whole sphere: light from below reaches the
+viewer through holes and around the yarns, and ``transparency`` is the
+Dirac peak of light passing straight through — a BSDF.
+
+Open sheets (a single-sided surface) are shaded on the side the viewer
+sees: the normals of a back-facing hit are flipped for the direct term.
+Indirect light reaches only the side the surface's normals point to.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Optional, Sequence
+
+import numpy as np
+
+from .errors import InputError
+from .gonio import BRDFTable
+from .microbrdf import MicroBRDF, from_materials, lobe_from_cosines
+from .progress import Progress, report, scaled
+
+#: Default rays per side of the ray grid of one period.
+DEFAULT_RESOLUTION = 64
+
+#: Default number of directions of the transport's direction set.
+DEFAULT_DIRECTIONS = 128
+
+
+# ------------------------------------------------------------------ ray grid
+def ray_grid(period, res: int, *, supersample: int = 1, seed: int = 0, jitter: bool = True) -> np.ndarray:
+    """Stratified points of one period: (res, res, S, 2) float64, S = supersample².
+
+    Cell (i, j) covers x ∈ [j, j+1)·px/res, y ∈ [i, i+1)·py/res (row i along
+    y, bottom-up as every Loomlight image). Each cell is split into
+    ``supersample``×``supersample`` strata with one point each, jittered
+    uniformly inside its stratum (or at its centre without ``jitter``).
+
+    Parameters
+    ----------
+    period : (2,) float
+    res : int
+    supersample : int
+    seed : int
+    jitter : bool
+
+    Returns
+    -------
+    (res, res, S, 2) float64
+    """
+    p = _period(period)
+    res = _positive_int(res, "ray grid resolution")
+    s = _positive_int(supersample, "supersampling")
+    n = res * s
+    if jitter:
+        off = np.random.default_rng(seed).random((n, n, 2))
+    else:
+        off = np.full((n, n, 2), 0.5)
+    x = (np.arange(n)[None, :] + off[..., 0]) / n * p[0]
+    y = (np.arange(n)[:, None] + off[..., 1]) / n * p[1]
+    pts = np.stack([x, y], axis=-1)  # (n, n, 2): fine row, fine column
+    # (res, s, res, s, 2) → (res, res, s·s, 2)
+    pts = pts.reshape(res, s, res, s, 2).transpose(0, 2, 1, 3, 4).reshape(res, res, s * s, 2)
+    return pts
+
+
+def _period(period) -> np.ndarray:
+    if period is None:
+        raise InputError("the mesh tile needs a period: a BRDF or BTF is simulated over one period")
+    p = np.asarray(period, dtype=np.float64).reshape(-1)
+    if p.shape != (2,) or not np.all(np.isfinite(p)) or np.any(p <= 0):
+        raise InputError(f"tile period must be two positive numbers, got {period!r}")
+    return p
+
+
+def _positive_int(v, what: str) -> int:
+    if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
+        raise InputError(f"{what} must be a whole number >= 1, got {v!r}")
+    return int(v)
+
+
+def _unit_rows(d, what: str) -> np.ndarray:
+    a = np.asarray(d, dtype=np.float64)
+    if a.ndim == 1:
+        a = a.reshape(1, -1)
+    if a.ndim != 2 or a.shape[1] != 3 or len(a) == 0 or not np.all(np.isfinite(a)):
+        raise InputError(f"{what} must be an (N,3) array of finite directions")
+    n = np.linalg.norm(a, axis=1)
+    if np.any(n < 1e-12):
+        raise InputError(f"{what} contain a zero vector")
+    return a / n[:, None]
+
+
+# ------------------------------------------------------------------ results
+@dataclass(frozen=True)
+class ViewRays:
+    """The primary rays of one view direction and what they hit.
+
+    Attributes
+    ----------
+    view : (3,) float64
+        Direction toward the viewer.
+    hit : (res, res, S) bool
+        Ray hit the micro geometry.
+    passed : (res, res, S) bool
+        Ray passed through the tile (left the slab on the far side); rays
+        that neither hit nor passed ran out of re-entries (almost
+        horizontal views) and count as covered but dark.
+    face : (H,) int64
+        Hit triangle per hit ray (``hit`` order).
+    barycentric : (H,2) float64
+        Embree (u, v) on that triangle.
+    position : (H,3) float64
+        Hit points, x/y in the base period.
+    geo_normal, normal : (H,3) float64
+        Geometric and shading normal at the hits, flipped toward the viewer
+        where the viewer sees the back of a face (``flipped``).
+    flipped : (H,) bool
+    """
+
+    view: np.ndarray
+    hit: np.ndarray
+    passed: np.ndarray
+    face: np.ndarray
+    barycentric: np.ndarray
+    position: np.ndarray
+    geo_normal: np.ndarray
+    normal: np.ndarray
+    flipped: np.ndarray
+
+    @property
+    def transparency(self) -> float:
+        """Fraction of the period's rays that passed through."""
+        return float(self.passed.mean())
+
+
+class TileRays:
+    """Orthographic ray grids and shadow rays through a periodic mesh tile (no shading).
+
+    Parameters
+    ----------
+    mesh : MeshTile
+        A periodic tile (``period`` set).
+    threads : int, optional
+        Ray tracing threads.
+    """
+
+    def __init__(self, mesh, *, threads: Optional[int] = None):
+        from .meshvis import mesh_scene
+
+        self.mesh = mesh
+        self.period = _period(getattr(mesh, "period", None))
+        self.threads = threads
+        v = np.asarray(mesh.vertices, dtype=np.float64)
+        f = np.asarray(mesh.faces, dtype=np.int64)
+        # Triangles moved by whole periods into the base period (face k stays face k),
+        # so the 3×3 block holds whatever a ray can meet, overhangs included.
+        self.scene = mesh_scene(mesh)
+        self.z_lo, self.z_hi = self.scene.z_range
+        #: Reference plane of the ray grids (and BTF pixels): the middle of the slab.
+        self.z_ref = 0.5 * (self.z_lo + self.z_hi)
+        extent = max(float(self.period.max()), float(self.z_hi - self.z_lo))
+        self.eps = 1e-5 * extent
+        fn = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])
+        fl = np.linalg.norm(fn, axis=1)
+        self.face_normals = fn / np.where(fl > 0, fl, 1.0)[:, None]
+        self.vertex_normals = None if mesh.normals is None else np.asarray(mesh.normals, np.float64)
+
+    # ---------------------------------------------------------------- rays
+    def trace_view(self, view, points: np.ndarray) -> ViewRays:
+        """Trace the orthographic rays of one view through ``points`` of the reference plane.
+
+        Parameters
+        ----------
+        view : (3,) float
+            Direction toward the viewer (|v_z| > 0).
+        points : (res, res, S, 2) float
+            From :func:`ray_grid`.
+
+        Returns
+        -------
+        ViewRays
+        """
+        v = _unit_rows(view, "view direction")[0]
+        if abs(v[2]) < 1e-6:
+            raise InputError(f"view direction {v.tolist()} is horizontal: it sees no period of the tile")
+        shape = points.shape[:-1]
+        xy = points.reshape(-1, 2)
+        z0 = self.z_hi if v[2] > 0 else self.z_lo
+        # The ray through (x, y, z_ref) along −v starts at height z0.
+        o_xy = xy + (z0 - self.z_ref) * v[None, :2] / v[2]
+        o_xy = np.mod(o_xy, self.period)
+        origins = np.concatenate([o_xy, np.full((len(xy), 1), z0)], axis=1)
+        dirs = np.broadcast_to(-v, origins.shape)
+        hits = self.scene.trace(origins, dirs, threads=self.threads)
+        hit = hits.hit
+        passed = ~hit & np.isfinite(hits.distance)
+        face = hits.face[hit]
+        bary = hits.barycentric[hit]
+        pos = hits.position[hit]
+        gn = self.face_normals[face]
+        if self.vertex_normals is not None:
+            tri = self.mesh.faces[face]
+            u, w = bary[:, 0:1], bary[:, 1:2]
+            sn = (1 - u - w) * self.vertex_normals[tri[:, 0]] + u * self.vertex_normals[tri[:, 1]] \
+                + w * self.vertex_normals[tri[:, 2]]
+            ln = np.linalg.norm(sn, axis=1, keepdims=True)
+            sn = np.where(ln > 1e-12, sn / np.where(ln > 1e-12, ln, 1.0), gn)
+        else:
+            sn = gn.copy()
+        flipped = gn @ v < 0
+        gn = np.where(flipped[:, None], -gn, gn)
+        sn = np.where(flipped[:, None], -sn, sn)
+        return ViewRays(view=v, hit=hit.reshape(shape), passed=passed.reshape(shape), face=face,
+                        barycentric=bary, position=pos, geo_normal=gn, normal=sn, flipped=flipped)
+
+    def _shadow(self, rays: Sequence[ViewRays], light: np.ndarray) -> list:
+        """Light visibility (H,) float32 of the hits of several views (one trace call)."""
+        starts, keep = [], []
+        for r in rays:
+            lit = (r.geo_normal @ light > 0) & (r.normal @ light > 0)
+            keep.append(lit)
+            starts.append(r.position[lit] + self.eps * r.geo_normal[lit])
+        o = np.concatenate(starts) if starts else np.zeros((0, 3))
+        out = []
+        if len(o):
+            o[:, :2] = np.mod(o[:, :2], self.period)
+            blocked = self.scene.trace(o, np.broadcast_to(light, o.shape), threads=self.threads).hit
+        else:
+            blocked = np.zeros(0, bool)
+        k = 0
+        for lit in keep:
+            vis = np.zeros(len(lit), np.float32)
+            m = int(lit.sum())
+            vis[lit] = (~blocked[k:k + m]).astype(np.float32)
+            k += m
+            out.append(vis)
+        return out
+
+
+class MeshGonio(TileRays):
+    """Shading of orthographic ray grids through a periodic mesh tile.
+
+    The shared engine of :func:`mesh_brdf` and :func:`precompute.btf.simulate_btf`:
+    both call :meth:`radiance`, so a BTF averaged over its pixels is the
+    BRDF of the same rays.
+
+    Parameters
+    ----------
+    mesh : MeshTile
+        A periodic tile (``period`` set), ideally from ``surface.prepare_mesh``.
+    brdf : MicroBRDF or sequence of materials
+        The micro BRDF: per surface sample (shape ``surface.shape``; hits
+        take the nearest sample's parameters), or one material
+        ``(albedo, specular, exponent, lobe)`` (or MaterialSpec) per
+        material id of the mesh's faces.
+    surface : Surface, optional
+        Discretization for the indirect light (:mod:`precompute.surface`);
+        built by ``discretization`` when bounces > 0 and not given.
+    bounces : int
+        Scattering bounces of the indirect light (0: direct light only).
+    directions : int or DirectionSet
+        Direction set of the transport's visibility (default 128 over the sphere).
+    discretization : {"atlas", "vertices"}
+        How to build the surface when not given.
+    resolution : int
+        Atlas resolution (texels per side) when building an atlas surface.
+    max_edge : float, optional
+        Longest edge when building a vertex surface.
+    shadows : "rays" or object with ``evaluate(light) -> (T,)``
+        Light visibility of the surface samples for the transport: ray
+        traced per light, or e.g. fitted ``regions.ShadowFractions``. The
+        direct term at the hits always uses a shadow ray.
+    threads : int, optional
+    table : LookupTable, optional
+        A prepared lookup table of ``surface`` (skips its visibility).
+    progress : callable, optional
+        For the set-up (surface visibility).
+    """
+
+    def __init__(self, mesh, brdf, *, surface=None, bounces: int = 2, directions=DEFAULT_DIRECTIONS,
+                 discretization: str = "atlas", resolution: int = 64, max_edge: Optional[float] = None,
+                 shadows="rays", threads: Optional[int] = None, table=None, progress: Progress = None):
+        if isinstance(bounces, bool) or not isinstance(bounces, (int, np.integer)) or bounces < 0:
+            raise InputError(f"bounces must be a whole number >= 0, got {bounces!r}")
+        if surface is None and (bounces > 0 or isinstance(brdf, MicroBRDF)):
+            surface = build_surface(mesh, discretization, resolution=resolution, max_edge=max_edge)
+        # Hits are located on the surface's own (prepared, maybe refined) mesh.
+        super().__init__(mesh if surface is None else surface.mesh, threads=threads)
+        self.bounces = int(bounces)
+        if isinstance(shadows, str) and shadows != "rays":
+            raise InputError(f"shadows must be 'rays' or fitted shadow fractions, got {shadows!r}")
+        self.shadows = shadows
+        self.surface = surface
+        self.transport = None
+        self.sample_brdf, self._hit_params = self._materials(brdf)
+        if self.bounces > 0:
+            self.transport = self._make_transport(directions, table, progress)
+
+    # ---------------------------------------------------------------- set-up
+    def _materials(self, brdf):
+        """(per-sample MicroBRDF or None, function face,bary → flat MicroBRDF of the hits)."""
+        if isinstance(brdf, MicroBRDF):
+            if int(np.prod(brdf.shape)) != int(np.prod(self.surface.shape)):
+                raise InputError(f"micro BRDF has {int(np.prod(brdf.shape))} samples but the surface "
+                                 f"has {int(np.prod(self.surface.shape))}")
+            flat = brdf.flat()
+
+            def hits(face, bary):
+                return flat.take(np.asarray(self.surface.nearest(face, bary)).reshape(-1))
+
+            return brdf, hits
+        materials = _material_list(brdf)
+        n_ids = int(self.mesh.face_material.max()) + 1 if self.mesh.n_faces else 1
+        if n_ids > len(materials):
+            raise InputError(f"the mesh uses material ids up to {n_ids - 1} but {len(materials)} "
+                             f"material(s) are given")
+        face_brdf = from_materials(np.asarray(self.mesh.face_material), materials)
+        sample = None
+        if self.surface is not None:
+            sample = from_materials(np.asarray(self.surface.material).reshape(self.surface.shape), materials)
+
+        def hits(face, bary):
+            return face_brdf.take(face)
+
+        return sample, hits
+
+    def _make_transport(self, directions, table, progress):
+        from . import directions as dirmod
+        from . import meshvis
+        from .transport import Transport
+
+        if table is None:
+            dset = dirmod.make(int(directions)) if isinstance(directions, (int, np.integer)) else directions
+            vis = meshvis.surface_visibility(self.surface, dset, threads=self.threads, scene=self.scene,
+                                             progress=progress)
+            table = meshvis.surface_lookup(self.surface, vis)
+        return Transport(table, self.sample_brdf)
+
+    def sample_light_visibility(self, light: np.ndarray) -> np.ndarray:
+        """(T,) float32 visibility of the light from each surface sample (for the transport)."""
+        if isinstance(self.shadows, str):
+            from .meshvis import ray_traced_shadows
+
+            return ray_traced_shadows(self.surface, light, scene=self.scene)
+        return np.asarray(self.shadows.evaluate(light), dtype=np.float32).reshape(-1)
+
+    def indirect(self, lights: np.ndarray, views) -> np.ndarray:
+        """Light scattered 1..B times toward each view, per surface sample and light.
+
+        The Method of Dependent Tests of :meth:`Transport.run` for several
+        lights at once (their RGB stacked as channels), with the same
+        sums: the final gathers of all bounces are summed first (they are
+        linear); the Lambert part of the gather is shared by every view;
+        the specular parts — of the internal bounces and of the gathers
+        toward the views — are small dense matrices per surface sample
+        (:class:`_SampleBlocks`), multiplied for all lights of the batch.
+
+        Parameters
+        ----------
+        lights : (B,3) float
+            Unit directions toward the lights.
+        views : sequence of (3,) float
+
+        Returns
+        -------
+        (V,B,T,3) float32
+        """
+        tr = self.transport
+        t = tr.table
+        b = tr.brdf
+        blocks = self._blocks()
+        n_l = len(lights)
+        k = len(t.targets)
+        y = np.empty((k, n_l, 3), np.float32)
+        for i, l in enumerate(lights):
+            vis_s = self.sample_light_visibility(l)
+            e_q = np.clip(t.normals @ l.astype(np.float32), 0.0, None) * vis_s  # irradiance per sample
+            y[:, i] = tr.reflect_light(l) * e_q[t.target_texel][:, None]
+        y = y.reshape(k, n_l * 3)
+        z = t.primary(y)
+        alb = (b.albedo / np.pi)[:, None, :]  # (T,1,3)
+        for _ in range(1, self.bounces):
+            zs = t.secondary(y)
+            y = (blocks.pair_sum(zs).reshape(-1, n_l, 3) * alb).reshape(t.n_texels, -1)[t.target_texel]
+            if b.has_specular:
+                y = y + blocks.scatter(zs)
+            z = z + t.primary(y)
+        lam = blocks.pair_sum(z).reshape(-1, n_l, 3) * alb  # (T,B,3), the same toward every view
+        vv = np.asarray(views, dtype=np.float32).reshape(-1, 3)
+        spec = blocks.gather(z, vv) if b.has_specular else None  # (T,V,3B)
+        out = np.empty((len(vv), n_l, t.n_texels, 3), np.float32)
+        for j, v in enumerate(vv):
+            g = lam if spec is None else lam + spec[:, j].reshape(-1, n_l, 3)
+            g = np.where((t.normals @ v > 0)[:, None, None], g, 0.0)
+            out[j] = np.asarray(t.filled(g.reshape(t.n_texels, -1)), np.float32).reshape(-1, n_l, 3) \
+                .transpose(1, 0, 2)
+        return out
+
+    def _blocks(self) -> "_SampleBlocks":
+        blocks = self.__dict__.get("_sample_blocks")
+        if blocks is None:
+            blocks = self._sample_blocks = _SampleBlocks(self.transport.table, self.transport.brdf)
+        return blocks
+
+    def _prepare(self, r: ViewRays, use_tr: bool) -> dict:
+        """What shading the hits of one view needs for every light: micro BRDF, cosines, lookups."""
+        b = self._hit_params(r.face, r.barycentric)
+        prep = {"brdf": b, "ndv": r.normal @ r.view}
+        if use_tr:
+            idx, w = self.surface.locate(r.face, r.barycentric)
+            w = np.asarray(w, dtype=np.float32).reshape(len(r.face), -1)
+            w[r.flipped] = 0.0  # indirect light reaches only the side the normals point to
+            prep["taps"] = (np.asarray(idx).reshape(len(r.face), -1), w)
+        return prep
+
+    def _direct(self, r: ViewRays, prep: dict, light: np.ndarray, shadow: np.ndarray) -> np.ndarray:
+        """(H,3) float32 direct radiance toward the viewer at the hits (irradiance 1)."""
+        b = prep["brdf"]
+        ndl = r.normal @ light
+        # Lambert: the viewer sees the hit, so the outgoing side needs no test (see
+        # microbrdf.evaluate's check_outgoing); the light side is the cosine.
+        cos_l = np.clip(ndl, 0.0, None) * shadow
+        f = b.albedo / np.pi
+        if b.has_specular:
+            lobe = lobe_from_cosines(ndl, prep["ndv"], float(light @ r.view), b.exponent, b.blinn)
+            f = f + (b.specular * lobe)[:, None]
+        return (f * cos_l[:, None]).astype(np.float32)
+
+    def radiance(self, lights, rays: Sequence[ViewRays], *, direct_only: bool = False, batch: int = 16):
+        """Radiance toward each view of every primary ray, for lights of irradiance 1.
+
+        Parameters
+        ----------
+        lights : (3,) or (L,3) float
+            Directions toward the lights.
+        rays : sequence of ViewRays
+        direct_only : bool
+            Skip the indirect light.
+        batch : int
+            Lights whose transport runs together.
+
+        Yields
+        ------
+        (light index, list over views of (direct, total)), each
+        (res, res, S, 3) float32; rays that did not hit carry 0.
+        """
+        ls = _unit_rows(lights, "light directions")
+        use_tr = self.transport is not None and not direct_only and self.bounces > 0
+        prep = [self._prepare(r, use_tr) for r in rays]
+        for a in range(0, len(ls), max(1, int(batch))):
+            group = ls[a:a + max(1, int(batch))]
+            ind = self.indirect(group, [r.view for r in rays]) if use_tr else None
+            for i, l in enumerate(group):
+                shadows = self._shadow(rays, l)
+                out = []
+                for k, r in enumerate(rays):
+                    shape = r.hit.shape + (3,)
+                    d = np.zeros(shape, np.float32)
+                    dh = self._direct(r, prep[k], l, shadows[k])
+                    d[r.hit] = dh
+                    if ind is not None:
+                        idx, w = prep[k]["taps"]
+                        t = np.zeros(shape, np.float32)
+                        t[r.hit] = dh + np.einsum("hk,hkc->hc", w, ind[k, i][idx])
+                    else:
+                        t = d.copy()
+                    out.append((d, t))
+                yield a + i, out
+
+
+class _SampleBlocks:
+    """The specular sums of the transport as small dense matrices, one per surface sample.
+
+    Sample q has K_q radiance entries Y[i, q] that lookups read (targets)
+    and M_q active pairs that gather light (incident). One bounce's
+    specular part at q is the (K_q × M_q) matrix of ks·lobe(d_j → −d_i)
+    times the incident light of its pairs; a gather toward views is the
+    (V × M_q) matrix of ks·lobe(d_j → v). Samples are bucketed by
+    (K_q, M_q) rounded up to multiples of 16 and each bucket is one
+    batched matrix product over all lights of a batch — the exact sums of
+    :meth:`Transport.scatter_pairs` / :meth:`Transport.reflect_pairs`,
+    without materializing one product per (combination, channel).
+
+    Parameters
+    ----------
+    table : LookupTable
+    brdf : MicroBRDF
+        Flat, per sample.
+    cache_bytes : int
+        Lobe matrices are kept when they fit, else rebuilt per use.
+    """
+
+    def __init__(self, table, brdf, cache_bytes: Optional[int] = None):
+        from .transport import LOBE_CACHE_BYTES
+
+        t = table
+        self.table = t
+        self.brdf = brdf
+        self.cache_bytes = LOBE_CACHE_BYTES if cache_bytes is None else int(cache_bytes)
+        nt = t.n_texels
+        m = len(t.pairs)
+        self.n_pairs = m
+        t_order = np.argsort(t.target_texel, kind="stable")
+        t_cnt = np.bincount(t.target_texel, minlength=nt)
+        i_order = np.argsort(t.pair_texel, kind="stable")
+        i_cnt = np.bincount(t.pair_texel, minlength=nt)
+        t_off = np.r_[0, np.cumsum(t_cnt)]
+        i_off = np.r_[0, np.cumsum(i_cnt)]
+        kp = (t_cnt + 15) // 16 * 16
+        mp = (i_cnt + 15) // 16 * 16
+        has = i_cnt > 0
+        key = kp.astype(np.int64) * (int(mp.max()) + 1 if nt else 1) + mp
+        self.buckets = []
+        total = 0
+        for k in np.unique(key[has]):
+            qs = np.flatnonzero(has & (key == k))
+            kk, mm = int(kp[qs[0]]), int(mp[qs[0]])
+            tidx = _padded(t_order, t_off[qs], t_cnt[qs], kk, -1)
+            iidx = _padded(i_order, i_off[qs], i_cnt[qs], mm, m)
+            self.buckets.append({"texels": qs, "targets": tidx, "pairs": iidx, "lobe": None})
+            total += len(qs) * kk * mm
+        self.keep = total * 4 <= self.cache_bytes
+        self.d = t.directions.astype(np.float32)
+        self._views = None
+
+    def _pad(self, z: np.ndarray) -> np.ndarray:
+        return np.concatenate([z, np.zeros((1, z.shape[1]), z.dtype)])
+
+    def pair_sum(self, z: np.ndarray) -> np.ndarray:
+        """Σ over the active pairs of each sample: (M,C) → (T,C) float32."""
+        out = np.zeros((self.table.n_texels, z.shape[1]), np.float32)
+        zp = self._pad(z)
+        for bk in self.buckets:
+            out[bk["texels"]] = zp[bk["pairs"]].sum(axis=1)
+        return out
+
+    def _lobe(self, bk) -> np.ndarray:
+        """(nb, Kp, Mp) float32 ks·lobe(d_j → −d_i) of a bucket (zero in the padding)."""
+        if bk["lobe"] is not None:
+            return bk["lobe"]
+        t, b, d = self.table, self.brdf, self.d
+        qs, tidx, iidx = bk["texels"], bk["targets"], bk["pairs"]
+        n = t.normals[qs]  # (nb,3)
+        d_out = -d[t.target_dir[np.maximum(tidx, 0)]]  # (nb,Kp,3)
+        d_in = d[t.pair_dir[np.minimum(iidx, self.n_pairs - 1)]]  # (nb,Mp,3)
+        cos_out = np.einsum("bkc,bc->bk", d_out, n)[:, :, None]
+        cos_in = np.einsum("bmc,bc->bm", d_in, n)[:, None, :]
+        dot = np.einsum("bkc,bmc->bkm", d_out, d_in)
+        lobe = lobe_from_cosines(cos_in, cos_out, dot, b.exponent[qs][:, None, None], b.blinn[qs][:, None, None])
+        lobe *= b.specular[qs][:, None, None]
+        lobe[(tidx < 0)[:, :, None] | (iidx >= self.n_pairs)[:, None, :]] = 0.0
+        if self.keep:
+            bk["lobe"] = lobe
+        return lobe
+
+    def scatter(self, z: np.ndarray) -> np.ndarray:
+        """Specular part of one bounce: incident light (M,C) → radiance at the targets (K,C) float32."""
+        out = np.zeros((len(self.table.targets), z.shape[1]), np.float32)
+        zp = self._pad(z)
+        for bk in self.buckets:
+            yb = np.matmul(self._lobe(bk), zp[bk["pairs"]])  # (nb,Kp,C)
+            valid = bk["targets"] >= 0
+            out[bk["targets"][valid]] = yb[valid]
+        return out
+
+    def gather(self, z: np.ndarray, views: np.ndarray) -> np.ndarray:
+        """Specular part of the gathers toward ``views`` (V,3): (M,C) → (T,V,C) float32."""
+        t, b = self.table, self.brdf
+        key = views.tobytes()
+        if self._views is None or self._views[0] != key:
+            texel = t.pair_texel
+            dd = self.d[t.pair_dir]
+            cos_in = t.cosines.reshape(-1)[t.pairs]
+            w = np.zeros((len(views), self.n_pairs + 1), np.float32)
+            for j, v in enumerate(views):
+                ndo = (t.normals @ v)[texel]
+                w[j, :-1] = lobe_from_cosines(cos_in, ndo, dd @ v, b.exponent[texel], b.blinn[texel]) \
+                    * b.specular[texel]
+            self._views = (key, w)
+        w = self._views[1]
+        out = np.zeros((t.n_texels, len(views), z.shape[1]), np.float32)
+        zp = self._pad(z)
+        for bk in self.buckets:
+            wb = w[:, bk["pairs"]].transpose(1, 0, 2)  # (nb,V,Mp)
+            out[bk["texels"]] = np.matmul(wb, zp[bk["pairs"]])
+        return out
+
+
+def _padded(order: np.ndarray, offsets: np.ndarray, counts: np.ndarray, width: int, pad: int) -> np.ndarray:
+    """(n, width) int64 rows order[offsets[r] : offsets[r] + counts[r]], padded with ``pad``."""
+    n = len(offsets)
+    out = np.full((n, width), pad, np.int64)
+    total = int(counts.sum())
+    if total:
+        row = np.repeat(np.arange(n), counts)
+        col = np.arange(total) - np.repeat(np.cumsum(counts) - counts, counts)
+        out[row, col] = order[offsets[row] + col]
+    return out
+
+
+def _material_list(brdf) -> list:
+    """Materials from one material or a sequence of them."""
+    if hasattr(brdf, "albedo"):
+        return [brdf]
+    seq = list(brdf)
+    if len(seq) == 4 and isinstance(seq[3], str):
+        return [tuple(seq)]  # one (albedo, specular, exponent, lobe)
+    if not seq:
+        raise InputError("at least one material is needed")
+    return seq
+
+
+def build_surface(mesh, discretization: str = "atlas", *, resolution: int = 64, max_edge=None):
+    """The surface discretization of a mesh for the transport (:mod:`precompute.surface`).
+
+    Parameters
+    ----------
+    mesh : MeshTile
+    discretization : {"atlas", "vertices"}
+    resolution : int
+        Atlas texels per side.
+    max_edge : float, optional
+        Vertex table: split edges longer than this.
+
+    Returns
+    -------
+    Surface
+    """
+    from . import surface as surfmod
+
+    if discretization == "atlas":
+        return surfmod.atlas_surface(mesh, resolution=resolution)
+    if discretization in ("vertices", "vertex"):
+        return surfmod.vertex_surface(mesh, max_edge=max_edge)
+    raise InputError(f"unknown discretization {discretization!r}; use atlas or vertices")
+
+
+def table_directions(n: int, sphere: bool = False) -> np.ndarray:
+    """(n,3) Fibonacci directions of a BRDF/BTF table axis over the hemisphere (or sphere)."""
+    from . import directions as dirmod
+
+    n = _positive_int(n, "number of table directions")
+    if sphere:
+        return dirmod.sphere(n).vectors if n >= 4 else dirmod._fibonacci(n, False)
+    return dirmod.hemisphere(n).vectors if n >= 3 else dirmod._fibonacci(n, True)
+
+
+def check_directions(lights, views, sphere: bool):
+    """Normalized (L,3), (V,3) arrays; above the surface unless ``sphere``."""
+    l = _unit_rows(lights, "light directions")
+    v = _unit_rows(views, "view directions")
+    if np.any(np.abs(v[:, 2]) < 1e-6):
+        raise InputError("view directions must not be horizontal (|z| > 0)")
+    if np.any(np.abs(l[:, 2]) < 1e-6):
+        raise InputError("light directions must not be horizontal (|z| > 0)")
+    if not sphere and (np.any(l[:, 2] <= 0) or np.any(v[:, 2] <= 0)):
+        raise InputError("BRDF light and view directions must lie above the surface (z > 0); "
+                         "use sphere=True (--sphere) for a BSDF")
+    return l, v
+
+
+def mesh_brdf(
+    mesh,
+    brdf,
+    lights=16,
+    views=16,
+    *,
+    sphere: bool = False,
+    res: int = DEFAULT_RESOLUTION,
+    supersample: int = 1,
+    bounces: int = 2,
+    seed: int = 0,
+    jitter: bool = True,
+    surface=None,
+    gonio: Optional[MeshGonio] = None,
+    progress: Progress = None,
+    **engine,
+) -> BRDFTable:
+    """Simulate the BRDF (or, with ``sphere``, the BSDF) of a periodic mesh tile.
+
+    Parameters
+    ----------
+    mesh : MeshTile
+        Periodic tile.
+    brdf : MicroBRDF or sequence of materials
+        Micro BRDF (see :class:`MeshGonio`).
+    lights, views : int or (L,3), (V,3) float
+        Directions, or how many Fibonacci directions over the hemisphere
+        (the sphere with ``sphere``); 16 each by default.
+    sphere : bool
+        Lights and views over the whole sphere: a BSDF with transmission.
+    res : int
+        Rays per side of the grid over one period (res² rays per view,
+        times ``supersample``²).
+    bounces : int
+        Scattering bounces of the indirect light.
+    seed : int
+        Jitter of the ray grid (the same grid serves every view).
+    surface : Surface, optional
+    gonio : MeshGonio, optional
+        A prepared engine (its mesh, BRDF and bounces are used).
+    progress : callable, optional
+    **engine
+        Passed to :class:`MeshGonio` (``directions``, ``discretization``,
+        ``resolution``, ``max_edge``, ``shadows``, ``threads``, ``table``).
+
+    Returns
+    -------
+    BRDFTable
+        ``values``/``direct`` (L,V,3) float32 in 1/sr without cos θ_l,
+        ``transparency`` (V,) float32 = fraction of rays passing through.
+    """
+    l = table_directions(lights, sphere) if isinstance(lights, (int, np.integer)) else lights
+    v = table_directions(views, sphere) if isinstance(views, (int, np.integer)) else views
+    l, v = check_directions(l, v, sphere)
+    g = gonio or MeshGonio(mesh, brdf, surface=surface, bounces=bounces,
+                           progress=scaled(progress, 0.0, 0.2), **engine)
+    pts = ray_grid(g.period, res, supersample=supersample, seed=seed, jitter=jitter)
+    rays = [g.trace_view(vv, pts) for vv in v]
+    report(progress, 0.25, "primary rays traced")
+    values = np.zeros((len(l), len(v), 3), np.float32)
+    direct = np.zeros_like(values)
+    for i, shaded in g.radiance(l, rays):
+        for j, (d, t) in enumerate(shaded):
+            direct[i, j] = d.reshape(-1, 3).mean(axis=0, dtype=np.float64) / abs(l[i, 2])
+            values[i, j] = t.reshape(-1, 3).mean(axis=0, dtype=np.float64) / abs(l[i, 2])
+        report(progress, 0.25 + 0.75 * (i + 1) / len(l), f"BRDF light {i + 1}/{len(l)}")
+    trans = np.array([r.transparency for r in rays], np.float32)
+    return BRDFTable(lights=l, views=v, values=values, direct=direct, transparency=trans,
+                     bounces=int(g.bounces))
+
+
+def transparency(mesh, views, *, res: int = DEFAULT_RESOLUTION, supersample: int = 1, seed: int = 0,
+                 jitter: bool = True, threads: Optional[int] = None) -> np.ndarray:
+    """(V,) float32 fraction of one period's rays along each view that pass through the tile."""
+    g = TileRays(mesh, threads=threads)
+    pts = ray_grid(g.period, res, supersample=supersample, seed=seed, jitter=jitter)
+    return np.array([g.trace_view(vv, pts).transparency for vv in _unit_rows(views, "view directions")],
+                    np.float32)

@@ -1,0 +1,181 @@
+"""Virtual gonioreflectometer of mesh tiles (thesis 7.4.1) against physics and geometry."""
+
+import numpy as np
+import pytest
+
+from precompute import directions, meshgonio
+from precompute.errors import InputError
+from precompute.geometry.tile import MeshTile
+
+GREY = [((0.8, 0.8, 0.8), 0.0, 20.0, "phong")]
+WHITE = [((1.0, 1.0, 1.0), 0.0, 20.0, "phong")]
+
+
+# ------------------------------------------------------------------ tiles
+def plane(period=(1.0, 1.0), z=0.0):
+    px, py = period
+    return MeshTile(vertices=[[0, 0, z], [px, 0, z], [px, py, z], [0, py, z]],
+                    faces=[[0, 1, 2], [0, 2, 3]], period=period, name="plane")
+
+
+def sheet(n=16, amplitude=0.15, normals=False):
+    """A closed periodic bumpy sheet z = a sin(2πx) sin(2πy) over one 1×1 period."""
+    x = np.linspace(0.0, 1.0, n + 1)
+    xx, yy = np.meshgrid(x, x)
+    zz = amplitude * np.sin(2 * np.pi * xx) * np.sin(2 * np.pi * yy)
+    v = np.stack([xx, yy, zz], -1).reshape(-1, 3)
+    f = []
+    for i in range(n):
+        for j in range(n):
+            a = i * (n + 1) + j
+            f += [(a, a + 1, a + n + 2), (a, a + n + 2, a + n + 1)]
+    nrm = None
+    if normals:
+        gx = amplitude * 2 * np.pi * np.cos(2 * np.pi * xx) * np.sin(2 * np.pi * yy)
+        gy = amplitude * 2 * np.pi * np.sin(2 * np.pi * xx) * np.cos(2 * np.pi * yy)
+        nrm = np.stack([-gx, -gy, np.ones_like(gx)], -1).reshape(-1, 3)
+        nrm /= np.linalg.norm(nrm, axis=1, keepdims=True)
+    return MeshTile(vertices=v, faces=f, period=(1.0, 1.0), normals=nrm, name="sheet")
+
+
+def box(x0, x1, y0, y1, z0, z1, along):
+    """Vertices and outward faces of a box open at both ends along ``along`` ('x' or 'y')."""
+    if along == "x":
+        ring = [(y0, z0), (y1, z0), (y1, z1), (y0, z1)]
+        v = [(x, a, b) for x in (x0, x1) for a, b in ring]
+    else:
+        ring = [(x0, z0), (x0, z1), (x1, z1), (x1, z0)]
+        v = [(a, y, b) for y in (y0, y1) for a, b in ring]
+    f = []
+    for k in range(4):
+        a, b = k, (k + 1) % 4
+        f += [(a, 4 + b, 4 + a), (a, b, 4 + b)]
+    return v, f
+
+
+def bars(width=0.3, thickness=0.2, cross=False, period=(1.0, 1.0)):
+    """Parallel bars along x (width along y), optionally crossed by bars along y: a tile with holes."""
+    px, py = period
+    v, f = box(0, px, (py - width) / 2, (py + width) / 2, 0, thickness, "x")
+    if cross:
+        v2, f2 = box((px - width) / 2, (px + width) / 2, 0, py, thickness, 2 * thickness, "y")
+        f += [tuple(i + len(v) for i in t) for t in f2]
+        v += v2
+    return MeshTile(vertices=v, faces=f, period=period, name="bars")
+
+
+# ------------------------------------------------------------------ tests
+@pytest.mark.parametrize("bounces,kw", [(0, {}), (2, {"discretization": "vertices"}),
+                                        (2, {"discretization": "atlas", "resolution": 16})])
+def test_flat_lambertian_plane_is_albedo_over_pi(bounces, kw):
+    lights = directions.hemisphere(9).vectors
+    views = directions.hemisphere(7).vectors
+    t = meshgonio.mesh_brdf(plane(), [((0.7, 0.5, 0.3), 0.0, 20.0, "phong")], lights, views,
+                            bounces=bounces, res=16, directions=32, **kw)
+    assert t.values.shape == (9, 7, 3)
+    assert np.allclose(t.values, np.array([0.7, 0.5, 0.3]) / np.pi, rtol=1e-5, atol=0)
+    assert np.allclose(t.direct, t.values)
+    assert np.all(t.transparency == 0)
+
+
+def test_plane_bsdf_is_opaque_and_dark_from_the_other_side():
+    lights = directions.sphere(12).vectors
+    views = directions.sphere(10).vectors
+    t = meshgonio.mesh_brdf(plane(), GREY, lights, views, sphere=True, bounces=0, res=8)
+    same_side = np.sign(lights[:, 2])[:, None] == np.sign(views[:, 2])[None, :]
+    assert np.allclose(t.values[same_side], 0.8 / np.pi, rtol=1e-5)
+    assert np.all(t.values[~same_side] == 0)
+    assert np.all(t.transparency == 0)
+
+
+def test_albedo_one_reflects_at_most_what_arrives():
+    """Closed sheet, no transmission: ∫ f cos θ_v dω_v ≤ 1 for every light.
+
+    Without scattering the simulation is exact up to Monte Carlo error; the
+    dependent-test transport adds back the light that hit the surface twice
+    to within its discretization error (about 2 % on this tile).
+    """
+    dset = directions.hemisphere(200)
+    views = dset.vectors
+    w = dset.fan_areas()  # solid angle per view direction
+    lights = directions.hemisphere(5).vectors
+    t = meshgonio.mesh_brdf(sheet(12), WHITE, lights, views, bounces=3, res=24, directions=64)
+    refl = (t.values[..., 0] * views[None, :, 2] * w[None]).sum(axis=1)
+    refl_direct = (t.direct[..., 0] * views[None, :, 2] * w[None]).sum(axis=1)
+    assert np.all(refl_direct <= 1.0 + 0.005), refl_direct
+    assert np.all(refl_direct < 0.9)  # the bumps shadow and mask
+    assert np.all(refl <= 1.0 + 0.03), refl
+    assert np.all(refl > refl_direct + 0.05)
+    assert np.all(t.transparency == 0)
+
+
+def test_reciprocity_within_monte_carlo_error():
+    d = directions.hemisphere(10).vectors
+    # Faceted sheet (face normals): the direct term is symmetric in (l, v) in expectation.
+    t = meshgonio.mesh_brdf(sheet(12), GREY, d, d, bounces=0, res=64)
+    s = t.direct
+    assert np.abs(s - s.transpose(1, 0, 2)).mean() / s.mean() < 0.01
+    # With smooth normals and two bounces of the dependent-test transport.
+    t = meshgonio.mesh_brdf(sheet(12, normals=True), GREY, d, d, bounces=2, res=48, directions=64,
+                            discretization="vertices")
+    v = t.values
+    assert np.abs(v - v.transpose(1, 0, 2)).mean() / v.mean() < 0.04
+
+
+@pytest.mark.parametrize("width", [0.2, 0.5])
+def test_bars_transparency_is_the_open_area(width):
+    thick = 0.15
+    tile = bars(width, thick)
+    theta = np.radians([0.0, 20.0, 35.0])
+    # Views tilted across the bars (in the y–z plane) and along them (x–z plane).
+    across = np.stack([np.zeros(3), np.sin(theta), np.cos(theta)], 1)
+    along = np.stack([np.sin(theta), np.zeros(3), np.cos(theta)], 1)
+    tr = meshgonio.transparency(tile, np.concatenate([across, along]), res=64)
+    open_across = np.maximum(0.0, 1.0 - (width + thick * np.tan(theta)))
+    assert np.allclose(tr[:3], open_across, atol=1.5 / 64)
+    assert np.allclose(tr[3:], 1.0 - width, atol=1.5 / 64)
+    # The BRDF table reports the same transparency.
+    t = meshgonio.mesh_brdf(tile, GREY, [[0, 0, 1.0]], across, bounces=0, res=64)
+    assert np.allclose(t.transparency, tr[:3])
+
+
+def test_grid_of_crossed_bars_has_the_analytic_open_area():
+    w = 0.25
+    tr = meshgonio.transparency(bars(w, 0.1, cross=True), [[0, 0, 1.0], [0, 0, -1.0]], res=64, jitter=False)
+    assert np.allclose(tr, (1 - w) ** 2, atol=1e-9)
+
+
+def test_bsdf_sees_light_from_below_through_holes():
+    tile = bars(0.3, 0.2)
+    lights = np.array([[0.0, 0.6, -0.8], [0.0, 0.6, 0.8]])
+    views = np.array([[0.0, 0.6, 0.8], [0.0, -0.6, -0.8]])
+    t = meshgonio.mesh_brdf(tile, GREY, lights, views, sphere=True, bounces=0, res=64)
+    # A light below, a viewer above: the bar sides facing +y are lit through the gaps and seen.
+    assert t.values[0, 0, 0] > 0.01
+    # Transparency is the same from above and below.
+    assert np.isclose(t.transparency[0], t.transparency[1], atol=2 / 64)
+    # A closed sheet transmits nothing to the other side.
+    s = meshgonio.mesh_brdf(sheet(8), GREY, lights[:1], views[:1], sphere=True, bounces=0, res=16)
+    assert s.values[0, 0, 0] == 0 and s.transparency[0] == 0
+
+
+def test_ray_grid_is_stratified_over_one_period():
+    pts = meshgonio.ray_grid((2.0, 1.0), 8, supersample=2, seed=3)
+    assert pts.shape == (8, 8, 4, 2)
+    cell = np.floor(pts / np.array([2.0 / 8, 1.0 / 8])).astype(int)
+    assert np.all(cell[..., 0] == np.arange(8)[None, :, None])
+    assert np.all(cell[..., 1] == np.arange(8)[:, None, None])
+    assert np.array_equal(pts, meshgonio.ray_grid((2.0, 1.0), 8, supersample=2, seed=3))
+
+
+def test_user_errors_are_input_errors():
+    with pytest.raises(InputError, match="above the surface"):
+        meshgonio.mesh_brdf(plane(), GREY, [[0, 0, -1.0]], [[0, 0, 1.0]], bounces=0)
+    with pytest.raises(InputError, match="period"):
+        meshgonio.mesh_brdf(MeshTile(vertices=plane().vertices, faces=plane().faces, period=None), GREY,
+                            bounces=0)
+    with pytest.raises(InputError, match="material"):
+        tile = MeshTile(vertices=plane().vertices, faces=plane().faces, period=(1, 1), face_material=[0, 1])
+        meshgonio.mesh_brdf(tile, GREY, bounces=0)
+    with pytest.raises(InputError, match="horizontal"):
+        meshgonio.mesh_brdf(plane(), GREY, [[0, 0, 1.0]], [[1.0, 0, 0]], bounces=0)
