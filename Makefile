@@ -73,6 +73,8 @@ demo: venv
 
 bench: venv
 	$(PY) -m precompute.bench heightfield
+	$(PY) -m precompute.bench geometry
+	$(PY) -m precompute.bench mesh
 
 extension: venv
 	$(PY) tools/build_extension.py --output-dir dist
