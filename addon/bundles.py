@@ -65,7 +65,7 @@ def heightfield_files(b) -> list[str]:
 
 
 def derived_image(b, key: str, array, *, name: str):
-    """A packed float image holding ``array`` (H,W,3), bottom-up, made from bundle ``b``.
+    """A packed float image holding ``array`` (H,W,3) or (H,W,4), bottom-up, made from bundle ``b``.
 
     Reused while the bundle's stamp is unchanged, refilled after a rebake.
     Used where a bundle file cannot be sampled as is (the 2-channel lobe
@@ -79,13 +79,16 @@ def derived_image(b, key: str, array, *, name: str):
     if img is not None and img.get(STAMP_KEY) == st:
         return img
     h, w = array.shape[:2]
+    rgba = array.shape[2] == 4
     if img is None or tuple(img.size) != (w, h):
         if img is not None:
             bpy.data.images.remove(img)
-        img = bpy.data.images.new(name, w, h, alpha=False, float_buffer=True, is_data=True)
+        img = bpy.data.images.new(name, w, h, alpha=rgba, float_buffer=True, is_data=True)
         img[FILE_KEY] = tag
+    if rgba:
+        img.alpha_mode = 'CHANNEL_PACKED'  # A is data (the BTF's coverage), never premultiplied
     px = np.ones((h, w, 4), dtype=np.float32)
-    px[..., :3] = array
+    px[..., :array.shape[2]] = array
     img.pixels.foreach_set(px.ravel())
     img.pack()
     img[STAMP_KEY] = st
@@ -103,6 +106,23 @@ def heightfield_images(b) -> dict:
     rgb[..., :min(2, lobe.shape[2])] = lobe[..., :2]
     out[lobe_file] = derived_image(b, lobe_file, rgb, name=f"{b.name}/{lobe_file}")
     return out
+
+
+def btf_image(b, grid=None, model=None):
+    """The re-packed BTF atlas of bundle ``b`` and its model: (Image, ``cloth_model.BTFCloth``).
+
+    The BTF is read (BundleError for a bundle without one or a broken
+    ``btf.exr``) and resampled onto the light × view grids every call (the
+    CPU twin of the nodes); the image is reused while the bundle and the
+    grid are unchanged.
+    """
+    from ..precompute import cloth_model
+
+    if model is None:
+        model = cloth_model.BTFCloth.from_bundle(b, grid)
+    key = f"{b.products['btf']['file']}#grid{model.grid_lights}x{model.grid_views}"
+    img = derived_image(b, key, model.atlas(), name=f"{b.name}/btf_grid{model.grid_lights}")
+    return img, model
 
 
 def load_images(b, filenames) -> dict:

@@ -1,13 +1,17 @@
 """Materials from bundles, and the operators that put them on (and take them off) objects.
 
-A Loomlight material holds one group node (Heightfield Cloth or BRDF Level)
-and two outputs: target EEVEE (the Per-Light output where Blender has the
+A Loomlight material holds one group node (Heightfield Cloth, BTF Cloth or
+BRDF Level) and two outputs: target EEVEE (the Per-Light output where Blender has the
 per-light nodes, else the Key Light output) and target CYCLES (always Key
 Light: Cycles renders the per-light nodes black). The Key inputs are driven
 by the key light (``Scene.loomlight.key_light``, else the first sun): its
 world Z axis, position, colour × strength; Ambient is driven by the world's
 Background colour × strength. With the distance blend on, a BRDF Level
 group is mixed in with the distance to the camera (``addon/lod.py``).
+
+A bundle with a ``btf`` product (a mesh tile, thesis 7.4.2) gets the BTF
+Cloth material (``addon/nodes_btf.py``): blended, with transparent shadows,
+so its holes show what is behind.
 
 Rebuilding a material of the same name reuses it (objects keep it).
 
@@ -17,7 +21,7 @@ No ``from __future__ import annotations``: operator annotations are read by Blen
 import bpy
 
 from ..precompute.errors import BundleError, LoomlightError
-from . import bundles, lod, nodes_common, nodes_heightfield
+from . import bundles, lod, nodes_btf, nodes_common, nodes_heightfield
 
 MATERIAL_PREFIX = "Loomlight"
 
@@ -88,6 +92,56 @@ def build_heightfield_material(b, scene, *, name=None, interpolation='Linear', k
     s.light_mode = 'PER_LIGHT' if nodes_common.has_light_nodes() else 'KEY_LIGHT'
     s.key_light = key_light.name if key_light is not None else ""
     mat[nodes_common.BUILDER_KEY] = nodes_heightfield.BUILDER
+    return mat
+
+
+def material_kind(b, kind='AUTO') -> str:
+    """The material a bundle gets: 'AUTO' is BTF where the bundle has a btf product, else heightfield."""
+    if kind != 'AUTO':
+        return kind
+    return 'BTF' if "btf" in b.products else 'HEIGHTFIELD'
+
+
+def build_btf_material(b, scene, *, name=None, interpolation='Linear', key_light=None, tiling=None, grid=None):
+    """Build (or rebuild) the BTF-cloth material of bundle ``b``; returns the material.
+
+    The BTF is read and resampled first: a bundle without a btf product or
+    with a broken atlas raises BundleError before any data-block changes.
+    ``grid`` sets the light/view grid side (default
+    ``cloth_model.btf_grid_size``).
+    """
+    opts = dict(_settings(scene), use_lod=False)
+    if tiling is not None:
+        opts["tiling"] = tiling
+    from ..precompute import cloth_model
+
+    model = cloth_model.BTFCloth.from_bundle(b, grid)  # checks everything before data-blocks change
+    key_light = key_light if key_light is not None else default_key_light(scene)
+    image, model = bundles.btf_image(b, model=model)
+    try:
+        group = nodes_btf.build(b, image, model, interpolation=interpolation)
+    except BaseException:
+        if image.users == 0:
+            bpy.data.images.remove(image)
+        raise
+    name = name or material_name(b.name, 'BTF')
+    mat = bpy.data.materials.get(name)
+    created = mat is None
+    if created:
+        mat = bpy.data.materials.new(name)
+    try:
+        _fill(mat, group, None, scene, key_light, opts)
+        nodes_btf.configure_material(mat)
+    except BaseException:
+        if created:
+            bpy.data.materials.remove(mat)
+        raise
+    s = mat.loomlight
+    s.kind = 'BTF'
+    s.bundle_path = bundles.stored(b.path)
+    s.light_mode = 'PER_LIGHT' if nodes_common.has_light_nodes() else 'KEY_LIGHT'
+    s.key_light = key_light.name if key_light is not None else ""
+    mat[nodes_common.BUILDER_KEY] = nodes_btf.BUILDER
     return mat
 
 
@@ -238,6 +292,8 @@ def refresh_materials(b, scene) -> int:
             build_heightfield_material(b, scene, name=mat.name)
         elif mat.loomlight.kind == 'BRDF':
             build_brdf_material(b, scene, name=mat.name)
+        elif mat.loomlight.kind == 'BTF':
+            build_btf_material(b, scene, name=mat.name)
         else:
             continue
         count += 1
@@ -274,8 +330,10 @@ class LOOMLIGHT_OT_apply_material(bpy.types.Operator):
     bl_options = {'REGISTER', 'UNDO'}
 
     kind: bpy.props.EnumProperty(
-        name="Level", default='HEIGHTFIELD',
-        items=(('HEIGHTFIELD', "Heightfield Cloth", "Bump map with shadows and indirect light"),
+        name="Level", default='AUTO',
+        items=(('AUTO', "Cloth", "BTF cloth for a bundle with a BTF (mesh tiles), else heightfield cloth"),
+               ('HEIGHTFIELD', "Heightfield Cloth", "Bump map with shadows and indirect light"),
+               ('BTF', "BTF Cloth", "The tile's BTF with holes (thesis 7.4.2)"),
                ('BRDF', "BRDF Level", "The tile's BRDF, for distant objects")),
     )
 
@@ -290,8 +348,11 @@ class LOOMLIGHT_OT_apply_material(bpy.types.Operator):
             return {'CANCELLED'}
         try:
             b = bundles.open_bundle(scene.loomlight.bundle_path)
-            if self.kind == 'HEIGHTFIELD':
+            kind = material_kind(b, self.kind)
+            if kind == 'HEIGHTFIELD':
                 mat = build_heightfield_material(b, scene)
+            elif kind == 'BTF':
+                mat = build_btf_material(b, scene)
             else:
                 mat = build_brdf_material(b, scene)
         except LoomlightError as ex:

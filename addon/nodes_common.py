@@ -151,6 +151,72 @@ def key_light_terms(g: "Graph", gi, geo):
     return l_key, g.scale(gi.outputs["Key Color"], fall)
 
 
+def tangent_frame(g: "Graph"):
+    """The UV map's tangent frame per pixel: (geometry node, T, B, N) with T orthonormalized against N."""
+    geo = g.node("ShaderNodeNewGeometry")
+    tan = g.node("ShaderNodeTangent", direction_type='UV_MAP')
+    tan.uv_map = ""
+    N = geo.outputs["Normal"]
+    t0 = tan.outputs["Tangent"]
+    T = g.normalize(g.vmath('SUBTRACT', t0, g.scale(N, g.dot(N, t0))))
+    B = g.vmath('CROSS_PRODUCT', N, T)
+    return geo, T, B, N
+
+
+def to_tangent(g: "Graph", d, T, B, N):
+    """Components (x, y, z) of the world vector ``d`` in the frame (T, B, N): three float sockets."""
+    return g.dot(d, T), g.dot(d, B), g.dot(d, N)
+
+
+def tile_coordinate(g: "Graph", gi):
+    """``fract(UV · Tiling)`` with z = 0, from the group inputs UV and Tiling."""
+    t = g.vmath('FRACTION', g.scale(gi.outputs["UV"], gi.outputs["Tiling"]))
+    return g.vmul(t, (1.0, 1.0, 0.0))
+
+
+def per_light_terms(g: "Graph", normal):
+    """Inside EEVEE's per-light evaluation: (direction toward the light, irradiance colour without the cosine).
+
+    Light Evaluation gives the direction; a second one, evaluated with the
+    light's own direction as normal, gives the falloff alone (EEVEE's Factor
+    softens the cosine at grazing angles, so callers compute the cosine
+    themselves); Light Info colour and power (a sun of strength S has
+    Power = S/π, so E = π · Power · Color); Shadow Raycast the scene's shadows.
+    """
+    le = g.node("ShaderNodeLightEvaluation", label="Light Evaluation")
+    g.feed(le.inputs["Normal"], normal)
+    le2 = g.node("ShaderNodeLightEvaluation", label="Light Falloff")
+    g.feed(le2.inputs["Normal"], le.outputs["Direction"])
+    info = g.node("ShaderNodeLightInfo")
+    shadow = g.node("ShaderNodeShadowRaycast")
+    e_col = g.scale(g.vmul(info.outputs["Color"], shadow.outputs["Color"]), g.mul(info.outputs["Power"], math.pi))
+    return le.outputs["Direction"], g.scale(e_col, le2.outputs["Factor"])
+
+
+def light_accumulation(g: "Graph", radiance):
+    """Light Accumulation of a per-light radiance colour (no 1/π applied): its Shader output."""
+    acc = g.node("ShaderNodeLightAccumulation")
+    g.feed(acc.inputs["Diffuse Light"], radiance)
+    g.feed(acc.inputs["Diffuse Color"], (1.0, 1.0, 1.0, 1.0))
+    return acc.outputs[0]
+
+
+def add_shader(g: "Graph", a, b):
+    n = g.node("ShaderNodeAddShader")
+    g.tree.links.new(a, n.inputs[0])
+    g.tree.links.new(b, n.inputs[1])
+    return n.outputs[0]
+
+
+def light_sockets(tree) -> None:
+    """The Ambient and Key inputs that materials drive (world colour, the key light)."""
+    new_socket(tree, "Ambient", 'INPUT', 'NodeSocketColor', (0.0, 0.0, 0.0, 1.0), description="Ambient light (world)")
+    new_socket(tree, "Key Direction", 'INPUT', 'NodeSocketVector', (0.0, 0.0, 1.0), description="Toward a sun key light")
+    new_socket(tree, "Key Position", 'INPUT', 'NodeSocketVector', (0.0, 0.0, 10.0), description="Position of a point key light")
+    new_socket(tree, "Key Is Sun", 'INPUT', 'NodeSocketFloat', 1.0, 0.0, 1.0, "1: Key Direction, 0: Key Position")
+    new_socket(tree, "Key Color", 'INPUT', 'NodeSocketColor', (1.0, 1.0, 1.0, 1.0), description="Key light colour × strength")
+
+
 def new_socket(tree, name: str, in_out: str, socket_type: str, default=None, min_value=None, max_value=None,
                description: str = ""):
     """Add an interface socket to a node group (Blender 4.0+ interface API)."""

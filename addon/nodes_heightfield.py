@@ -76,19 +76,8 @@ def build(bundle, images: dict, *, name: str | None = None, interpolation: str =
         g = Graph(tree)
         gi = g.node("NodeGroupInput")
         go = g.node("NodeGroupOutput")
-        geo = g.node("ShaderNodeNewGeometry")
-        tan = g.node("ShaderNodeTangent", direction_type='UV_MAP')
-        tan.uv_map = ""
-
-        # Tangent frame of the UV map (orthonormalized against the shading normal).
-        N = geo.outputs["Normal"]
-        t0 = tan.outputs["Tangent"]
-        T = g.normalize(g.vmath('SUBTRACT', t0, g.scale(N, g.dot(N, t0))))
-        B = g.vmath('CROSS_PRODUCT', N, T)
-
-        # Tile coordinate.
-        t = g.vmath('FRACTION', g.scale(gi.outputs["UV"], gi.outputs["Tiling"]))
-        t = g.vmul(t, (1.0, 1.0, 0.0))
+        geo, T, B, N = nodes_common.tangent_frame(g)
+        t = nodes_common.tile_coordinate(g, gi)
 
         def tex(fname, interp=interpolation):
             return g.texture(images[fname], t, interpolation=interp, label=fname)
@@ -121,27 +110,10 @@ def build(bundle, images: dict, *, name: str | None = None, interpolation: str =
         ambient = g.vmul(ambient, tint)
 
         if per_light:
-            le = g.node("ShaderNodeLightEvaluation", label="Light Evaluation")
-            g.feed(le.inputs["Normal"], n)
-            le2 = g.node("ShaderNodeLightEvaluation", label="Light Falloff")
-            g.feed(le2.inputs["Normal"], le.outputs["Direction"])
-            info = g.node("ShaderNodeLightInfo")
-            shadow = g.node("ShaderNodeShadowRaycast")
-            # E = π · Power · Color · scene shadow (a sun of strength S: Power = S/π).
-            e_col = g.scale(g.vmul(info.outputs["Color"], shadow.outputs["Color"]),
-                            g.mul(info.outputs["Power"], math.pi))
-            l = le.outputs["Direction"]
-            # The cosine is computed here (EEVEE's Factor softens it at grazing angles); Light
-            # Falloff, evaluated with the light's own direction as normal, is the falloff alone.
-            e_l = g.scale(e_col, le2.outputs["Factor"])
+            l, e_l = nodes_common.per_light_terms(g, n)
             rad = _radiance(g, e_data, l, g.scale(e_l, g.maximum(g.dot(n, l), 0.0)), e_l)
-            acc = g.node("ShaderNodeLightAccumulation")
-            g.feed(acc.inputs["Diffuse Light"], g.vmul(rad, tint))
-            g.feed(acc.inputs["Diffuse Color"], (1.0, 1.0, 1.0, 1.0))
-            add = g.node("ShaderNodeAddShader")
-            tree.links.new(acc.outputs[0], add.inputs[0])
-            tree.links.new(g.emission(ambient), add.inputs[1])
-            tree.links.new(add.outputs[0], go.inputs["Per-Light"])
+            acc = nodes_common.light_accumulation(g, g.vmul(rad, tint))
+            tree.links.new(nodes_common.add_shader(g, acc, g.emission(ambient)), go.inputs["Per-Light"])
 
         # Key light: a sun (its axis) or a point light (its position), by Key Is Sun.
         l_key, e_key = nodes_common.key_light_terms(g, gi, geo)
@@ -158,11 +130,7 @@ def _interface(tree, per_light: bool) -> None:
     new_socket(tree, "Tint", 'INPUT', 'NodeSocketColor', (1.0, 1.0, 1.0, 1.0), description="Multiplies the result")
     new_socket(tree, "Shadow Softness", 'INPUT', 'NodeSocketFloat', DEFAULT_SOFTNESS, 1e-4, 10.0,
                "Width of the soft edge of the ellipse shadow test")
-    new_socket(tree, "Ambient", 'INPUT', 'NodeSocketColor', (0.0, 0.0, 0.0, 1.0), description="Ambient light (world)")
-    new_socket(tree, "Key Direction", 'INPUT', 'NodeSocketVector', (0.0, 0.0, 1.0), description="Toward a sun key light")
-    new_socket(tree, "Key Position", 'INPUT', 'NodeSocketVector', (0.0, 0.0, 10.0), description="Position of a point key light")
-    new_socket(tree, "Key Is Sun", 'INPUT', 'NodeSocketFloat', 1.0, 0.0, 1.0, "1: Key Direction, 0: Key Position")
-    new_socket(tree, "Key Color", 'INPUT', 'NodeSocketColor', (1.0, 1.0, 1.0, 1.0), description="Key light colour × strength")
+    nodes_common.light_sockets(tree)
     if per_light:
         new_socket(tree, "Per-Light", 'OUTPUT', 'NodeSocketShader', description="Every light, EEVEE (Blender 5.x)")
     new_socket(tree, "Key Light", 'OUTPUT', 'NodeSocketShader', description="The key light + ambient (Cycles, older Blender)")
@@ -203,7 +171,7 @@ def _radiance(g: Graph, e_data, l, e_cos, e):
     lobe = g.mul(g.mul(norm, g.math('POWER', g.maximum(cc, 0.0), exponent)), vmask)
     f = g.vadd(lambert, g.mul(ks, lobe))
     # Ellipse test (eqs. 6.1-6.3) in the tangent plane.
-    lx, ly, lz = g.dot(l, T), g.dot(l, B), g.dot(l, N)
+    lx, ly, lz = nodes_common.to_tangent(g, l, T, B, N)
     cx, cy, r1 = g.separate(e0)
     ax, ay, r2 = g.separate(e1)
     dx, dy = g.sub(lx, cx), g.sub(ly, cy)

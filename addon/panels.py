@@ -59,7 +59,7 @@ def draw_settings(layout, context) -> None:
     sub.prop(s, "lod_near")
     sub.prop(s, "lod_far")
     row = box.row(align=True)
-    row.operator("loomlight.apply_material", icon='MATERIAL').kind = 'HEIGHTFIELD'
+    row.operator("loomlight.apply_material", icon='MATERIAL').kind = 'AUTO'  # BTF cloth where the bundle has a BTF
     row.operator("loomlight.apply_material", text="BRDF Level").kind = 'BRDF'
     box.operator("loomlight.remove_material", icon='X')
 
@@ -69,6 +69,8 @@ def draw_settings(layout, context) -> None:
         box.label(text=f"{mat.name}: {mat.loomlight.bl_rna.properties['kind'].enum_items[mat.loomlight.kind].name}",
                   icon='SHADING_RENDERED')
         box.label(text=light_mode_text(mat))
+        if mat.loomlight.kind == 'BTF':
+            box.label(text="BTF: Strength sets the holes' transparency (1 = as baked)", icon='MOD_CLOTH')
         if not nodes_common.has_light_nodes():
             box.label(text="This Blender has no per-light nodes: key-light mode", icon='INFO')
 

@@ -266,3 +266,211 @@ def to_srgb(linear) -> np.ndarray:
     """Linear Rec.709 → sRGB-encoded values in [0, 1] (Blender's "Standard" view transform)."""
     x = np.clip(np.asarray(linear, dtype=np.float64), 0.0, 1.0)
     return np.where(x <= 0.0031308, 12.92 * x, 1.055 * np.power(x, 1 / 2.4) - 0.055)
+
+
+# ------------------------------------------------------------------ BTF cloth
+#: Largest re-packed BTF atlas (pixels) :func:`btf_grid_size` allows by default (64 MiB in float32 RGBA).
+BTF_ATLAS_BUDGET = 4 * 1024 * 1024
+#: Floor of the coverage that un-premultiplies the BTF colour (holes: colour and coverage are both ~0).
+BTF_MIN_ALPHA = 1e-4
+
+
+def btf_grid_size(n_directions: int, resolution: int, *, budget: int = BTF_ATLAS_BUDGET) -> int:
+    """Default side G of the light and view grids for a BTF of ``n_directions`` stored directions.
+
+    The G×G grid over the disk |p| ≤ 1 has about π(G−1)²/4 cells inside the
+    hemisphere; G is chosen so there are as many cells as stored directions
+    (at least 3), then reduced until the atlas (G²+1)·G² tiles of (R+2)²
+    pixels fits ``budget``.
+    """
+    g = max(3, int(np.ceil(np.sqrt(4.0 * max(int(n_directions), 1) / np.pi))))
+    while g > 3 and (g * g + 1) * g * g * (resolution + 2) ** 2 > budget:
+        g -= 1
+    return g
+
+
+def hemisphere_to_grid(d) -> np.ndarray:
+    """Direction(s) (...,3) in the tangent frame → disk coordinates p (...,2), |p| ≤ 1.
+
+    ``p = (d_x, d_y) / sqrt(1 + max(d_z, 0))``: the Lambert azimuthal
+    equal-area projection, scaled so the horizon is the unit circle and the
+    zenith the centre (smooth there, no pole). Directions below the horizon
+    are treated as z = 0 (their light is cut by the cosine anyway).
+    """
+    d = np.asarray(d, dtype=np.float64)
+    return d[..., :2] / np.sqrt(1.0 + np.maximum(d[..., 2], 0.0))[..., None]
+
+
+def grid_to_hemisphere(p) -> np.ndarray:
+    """Inverse of :func:`hemisphere_to_grid` for (...,2) points; outside the disk → the horizon direction."""
+    p = np.asarray(p, dtype=np.float64)
+    r2 = np.sum(p * p, axis=-1)
+    inside = r2 <= 1.0
+    z = np.where(inside, 1.0 - r2, 0.0)
+    scale = np.where(inside, np.sqrt(2.0 - np.minimum(r2, 1.0)), 1.0 / np.sqrt(np.maximum(r2, 1e-300)))
+    return np.concatenate([p * scale[..., None], z[..., None]], axis=-1)
+
+
+def grid_directions(g: int) -> np.ndarray:
+    """(G²,3) float64: the directions of the grid nodes, node k = j·G + i at p = (−1 + 2i/(G−1), −1 + 2j/(G−1))."""
+    x = -1.0 + 2.0 * np.arange(g) / (g - 1)
+    px, py = np.meshgrid(x, x)  # [j, i]
+    return grid_to_hemisphere(np.stack([px, py], axis=-1).reshape(-1, 2))
+
+
+def grid_taps(d, g: int):
+    """Bilinear taps of direction(s) (...,3) on the G×G grid: node indices (...,4) int64 and weights (...,4).
+
+    Grid coordinate ``c = (p + 1)/2 · (G − 1)``, cell ``i0 = clamp(floor(c), 0, G − 2)``,
+    ``f = c − i0``; taps (i0, j0), (i0+1, j0), (i0, j0+1), (i0+1, j0+1) with
+    weights (1−f_x)(1−f_y), f_x(1−f_y), (1−f_x)f_y, f_x f_y — the order the
+    node group uses.
+    """
+    c = (hemisphere_to_grid(d) + 1.0) * 0.5 * (g - 1)
+    i0 = np.clip(np.floor(c), 0, g - 2)
+    f = c - i0
+    i0 = i0.astype(np.int64)
+    ix, iy, fx, fy = i0[..., 0], i0[..., 1], f[..., 0], f[..., 1]
+    idx = np.stack([iy * g + ix, iy * g + ix + 1, (iy + 1) * g + ix, (iy + 1) * g + ix + 1], axis=-1)
+    w = np.stack([(1 - fx) * (1 - fy), fx * (1 - fy), (1 - fx) * fy, fx * fy], axis=-1)
+    return idx, w
+
+
+@dataclass(frozen=True, eq=False)
+class BTFCloth:
+    """A BTF resampled onto regular light × view grids: what the "BTF Cloth" node group samples.
+
+    Light and view directions in the tangent frame are mapped to the disk by
+    :func:`hemisphere_to_grid`; the BTF is resampled (with
+    :func:`precompute.btf.sample`, the barycentric interpolation over the
+    stored directions) at the nodes of a G_l×G_l light grid and a G_v×G_v
+    view grid over [−1, 1]². Per pixel the nodes evaluate a bilinear blend
+    over the 4 light nodes around l × a bilinear blend over the 4 view nodes
+    around v = 16 image reads; both blends are continuous in the directions,
+    so a slowly rotating light or camera shows no popping.
+
+    Attributes
+    ----------
+    tiles : (G_v², G_l²+1, R, R, 4) float32
+        ``tiles[view node, light node]``: RGB in 1/sr without cos θ_l,
+        premultiplied, A = coverage. Light node G_l² (the extra column) holds
+        per view node the response to a uniform unit sky,
+        ``A_rgb = ∫ BTF cos θ_l dω`` (quadrature over the stored lights), and
+        the coverage.
+    grid_lights, grid_views : int
+        G_l, G_v.
+
+    Shading, per pixel with tile coordinate ``t = fract(uv · tiling)``:
+
+    * ``F, α`` = the 16-tap blend at t (``"closest"`` texel or ``"linear"``
+      with periodic wrap inside each image);
+    * ``c = tint · (E · max(l_z, 0) · F + ambient · A_rgb)`` (premultiplied);
+    * coverage α (from the view taps of the extra column); with hole
+      strength s, ``α_s = 1 − s·(1 − α)``;
+    * pixel = ``α_s · c / max(α, 1e-4) + (1 − α_s) · background`` — for s = 1
+      exactly ``c + (1 − α) · background``.
+    """
+
+    tiles: np.ndarray
+    grid_lights: int
+    grid_views: int
+
+    @property
+    def resolution(self) -> int:
+        return int(self.tiles.shape[2])
+
+    @classmethod
+    def from_btf(cls, btf, grid: Optional[int] = None, grid_views: Optional[int] = None) -> "BTFCloth":
+        """Resample ``btf`` (:class:`precompute.btf.BTF`); G defaults to :func:`btf_grid_size`."""
+        from . import btf as btfmod
+
+        r = btf.resolution
+        gl = int(grid) if grid is not None else btf_grid_size(len(btf.lights), r)
+        gv = int(grid_views) if grid_views is not None else (
+            int(grid) if grid is not None else btf_grid_size(len(btf.views), r))
+        if gl < 2 or gv < 2:
+            raise InputError(f"BTF grids need at least 2 nodes per side, got {gl} and {gv}")
+        dl, dv = grid_directions(gl), grid_directions(gv)
+        centres = (np.arange(r) + 0.5) / r
+        uv = np.stack(np.meshgrid(centres, centres), axis=-1)  # (R,R,2) bottom-up rows
+        uvl = np.broadcast_to(uv, (len(dl), r, r, 2))
+        lights = np.asarray(btf.lights)
+        up = lights[:, 2] > 0
+        solid = (4.0 if btf.sphere else 2.0) * np.pi / len(lights)
+        uvs = np.broadcast_to(uv, (int(up.sum()), r, r, 2))
+        tiles = np.zeros((len(dv), len(dl) + 1, r, r, 4), np.float32)
+        for j, v in enumerate(dv):
+            tiles[j, :-1] = btfmod.sample(btf, uvl, dl[:, None, None, :], v)
+            stored = btfmod.sample(btf, uvs, lights[up][:, None, None, :], v).astype(np.float64)
+            amb = solid * np.einsum("l,lyxc->yxc", lights[up, 2], stored[..., :3])
+            tiles[j, -1, ..., :3] = amb
+            tiles[j, -1, ..., 3] = stored[..., 3].mean(axis=0)
+        return cls(tiles=tiles, grid_lights=gl, grid_views=gv)
+
+    @classmethod
+    def from_bundle(cls, b, grid: Optional[int] = None, grid_views: Optional[int] = None) -> "BTFCloth":
+        """From a bundle's ``btf`` product (BundleError for a bundle without one or a broken atlas)."""
+        from .errors import BundleError
+
+        try:
+            btf = b.btf
+        except (BundleError, InputError) as e:
+            if str(e).startswith(str(b.path)):
+                raise
+            # e.g. an atlas that does not hold the manifest's views × lights (reported without the bundle)
+            raise BundleError(f"{b.path}: the btf product is inconsistent ({e})") from None
+        return cls.from_btf(btf, grid, grid_views)
+
+    def atlas(self) -> np.ndarray:
+        """The image the node group samples: (G_v²·(R+2), (G_l²+1)·(R+2), 4) float32, bottom-up.
+
+        Tile (view node j, light node i) is the block of rows j·P … j·P+P−1
+        and columns i·P … i·P+P−1, P = R + 2: the image with a one-texel
+        periodic border (so Linear sampling wraps inside each image).
+        """
+        nv, nl, r = self.tiles.shape[0], self.tiles.shape[1], self.resolution
+        p = r + 2
+        padded = np.pad(self.tiles, ((0, 0), (0, 0), (1, 1), (1, 1), (0, 0)), mode="wrap")
+        return np.ascontiguousarray(padded.transpose(0, 2, 1, 3, 4).reshape(nv * p, nl * p, 4))
+
+    def lookup(self, uv, light, view, *, tiling: float = 1.0, interpolation: str = "closest") -> np.ndarray:
+        """The 16-tap blend F (RGB, premultiplied) and coverage: (...,4) float64 at garment UVs (...,2).
+
+        ``light`` and ``view`` are (3,) directions in the tangent frame (normalized here).
+        """
+        l, v = _unit(light), _unit(view)
+        t = tile_coordinates(uv, tiling)
+        li, lw = grid_taps(l, self.grid_lights)
+        vi, vw = grid_taps(v, self.grid_views)
+        rgb = 0.0
+        for a in range(4):
+            for c in range(4):
+                w = lw[a] * vw[c]
+                rgb = rgb + w * sample(self.tiles[vi[c], li[a], ..., :3].astype(np.float64), t, interpolation)
+        extra = self.tiles.shape[1] - 1
+        alpha = sum(vw[c] * sample(self.tiles[vi[c], extra, ..., 3:].astype(np.float64), t, interpolation)
+                    for c in range(4))
+        return np.concatenate([rgb, alpha], axis=-1)
+
+    def ambient_response(self, uv, view, *, tiling: float = 1.0, interpolation: str = "closest") -> np.ndarray:
+        """A_rgb (...,3) float64: radiance toward ``view`` under a uniform sky of radiance 1."""
+        v = _unit(view)
+        t = tile_coordinates(uv, tiling)
+        vi, vw = grid_taps(v, self.grid_views)
+        extra = self.tiles.shape[1] - 1
+        return sum(vw[c] * sample(self.tiles[vi[c], extra, ..., :3].astype(np.float64), t, interpolation)
+                   for c in range(4))
+
+    def shade(self, uv, light, view, irradiance=(1.0, 1.0, 1.0), *, tiling: float = 1.0, strength: float = 1.0,
+              tint=(1.0, 1.0, 1.0), ambient=(0.0, 0.0, 0.0), background=(0.0, 0.0, 0.0),
+              interpolation: str = "closest") -> np.ndarray:
+        """Pixel radiance (...,3) float64: the cloth composited over ``background`` (see the class docstring)."""
+        l = _unit(light)
+        fa = self.lookup(uv, light, view, tiling=tiling, interpolation=interpolation)
+        amb = self.ambient_response(uv, view, tiling=tiling, interpolation=interpolation)
+        e = np.asarray(irradiance, dtype=np.float64)
+        c = np.asarray(tint, dtype=np.float64) * (e * max(l[2], 0.0) * fa[..., :3]
+                                                  + np.asarray(ambient, dtype=np.float64) * amb)
+        alpha = fa[..., 3:]
+        a_s = 1.0 - float(strength) * (1.0 - alpha)
+        return a_s * c / np.maximum(alpha, BTF_MIN_ALPHA) + (1.0 - a_s) * np.asarray(background, dtype=np.float64)

@@ -1,0 +1,271 @@
+"""The BTF cloth material (thesis 7.4.2): node group, EEVEE vs the CPU model, holes, Cycles, continuity.
+
+A tiny BTF (8 views × 8 lights at 16², 1 bounce) of the plain-weave-cotton
+mesh tile (which has holes between the yarns) is baked once per module with
+the CLI. As in ``test_cloth_gpu.py`` a 2×2 plane fills an orthographic
+camera looking down; Tiling 2 on 16² images puts every pixel centre of the
+32×32 render on a texel centre and the atlas is sampled Closest, so each
+pixel is one texel of the CPU model (``cloth_model.BTFCloth``). The light
+and view grids are 4×4: the view from the zenith lies in the middle of a
+grid cell, so the view blend uses all four nodes. Two EEVEE renders (the
+per-light and the key-light mode), one tiny Cycles render.
+"""
+
+import shutil
+import subprocess
+import sys
+import time
+
+import bpy
+import numpy as np
+import pytest
+
+from tests.addon import _cloth
+
+SIZE = 32
+TILING = 2.0
+GRID = 4
+TOLERANCE = 2.0 / 255.0
+WORLD = (0.03, 0.06, 0.12)
+
+
+@pytest.fixture(scope="module")
+def btf_bundle(source_addon, tmp_path_factory):
+    folder = tmp_path_factory.mktemp("btf")
+    mesh, out = folder / "tile.ply", folder / "tiny-btf.loom"
+    run = dict(cwd=_cloth.REPO, check=True, capture_output=True, text=True, timeout=300)
+    subprocess.run([sys.executable, "-m", "precompute", "model", str(_cloth.REPO / "presets/plain-weave-cotton.toml"),
+                    "--out", str(mesh)], **run)
+    subprocess.run([sys.executable, "-m", "precompute", "btf", "--mesh", str(mesh), "--views", "8", "--lights", "8",
+                    "--res", "16", "--bounces", "1", "--directions", "32", "--albedo", "0.8", "0.7", "0.5",
+                    "--ks", "0.05", "--out", str(out), "--quiet"], **run)
+    return out
+
+
+def open_model(path):
+    from loomlight.precompute import bundle, cloth_model
+
+    return cloth_model.BTFCloth.from_bundle(bundle.open(path), GRID)
+
+
+def data_state():
+    return {attr: sorted(i.name for i in getattr(bpy.data, attr))
+            for attr in ("images", "objects", "meshes", "materials", "node_groups", "worlds")}
+
+
+# -- node group ------------------------------------------------------------------
+
+
+def test_group_build_is_idempotent_and_failure_leaves_nothing(btf_bundle, monkeypatch):
+    from loomlight.addon import bundles, nodes_btf
+    from loomlight.precompute import bundle
+
+    b = bundle.open(btf_bundle)
+    image, model = bundles.btf_image(b, GRID)
+    g1 = nodes_btf.build(b, image, model)
+    n1, names = len(g1.nodes), {n.name for n in g1.nodes}
+    image2, model2 = bundles.btf_image(b, GRID)
+    g2 = nodes_btf.build(b, image2, model2)
+    assert image2 == image, "the atlas image is reused"
+    assert g1 == g2 and len(g2.nodes) == n1 and {n.name for n in g2.nodes} == names
+    assert [t.name for t in bpy.data.node_groups] == [nodes_btf.group_name(b.name)]
+    assert tuple(image.size) == ((GRID * GRID + 1) * 18, GRID * GRID * 18)
+    inputs = [s.name for s in g2.interface.items_tree if s.item_type == 'SOCKET' and s.in_out == 'INPUT']
+    assert inputs[:4] == ["UV", "Tiling", "Strength", "Tint"]
+    assert sum(n.bl_idname == "ShaderNodeTexImage" for n in g2.nodes) == 4 + 16 * (2 if "Per-Light" in
+                                                                                    [s.name for s in g2.interface.items_tree if s.in_out == 'OUTPUT'] else 1)
+
+    def broken(*args, **kwargs):
+        raise RuntimeError("boom")
+
+    monkeypatch.setattr(nodes_btf, "_grid_taps", broken)
+    with pytest.raises(RuntimeError):
+        nodes_btf.build(b, image, model)
+    assert len(bpy.data.node_groups) == 0
+
+
+def test_apply_picks_btf_and_remove_cleans_up(btf_bundle):
+    from loomlight.addon import panels
+    from tests.addon.test_materials import _FakeLayout
+
+    bpy.ops.mesh.primitive_plane_add()
+    plane = bpy.context.object
+    assert bpy.ops.loomlight.load_bundle(filepath=str(btf_bundle)) == {'FINISHED'}
+    assert bpy.ops.loomlight.apply_material() == {'FINISHED'}
+    mat = plane.active_material
+    assert mat.loomlight.kind == 'BTF' and mat.name.endswith("(BTF)")
+    targets = {n.target for n in mat.node_tree.nodes if n.bl_idname == "ShaderNodeOutputMaterial"}
+    assert targets == {'EEVEE', 'CYCLES'}
+    if hasattr(mat, "surface_render_method"):
+        assert mat.surface_render_method == 'BLENDED'
+    n_images = len(bpy.data.images)
+    assert bpy.ops.loomlight.apply_material() == {'FINISHED'}
+    assert len(bpy.data.images) == n_images and len(bpy.data.materials) == 1
+    log = []
+    panels.draw_settings(_FakeLayout(log), bpy.context)
+    assert any("BTF Cloth" in text for text in log), "the panel shows the material's kind"
+    with pytest.raises(RuntimeError, match="heightfield|normals"):
+        bpy.ops.loomlight.apply_material(kind='HEIGHTFIELD')
+    assert bpy.ops.loomlight.remove_material() == {'FINISHED'}
+    assert len(bpy.data.materials) == 0 and len(bpy.data.node_groups) == 0
+    assert not any(img.get("loomlight_file") for img in bpy.data.images)
+
+
+@pytest.mark.parametrize("damage", ["garbage_exr", "missing_exr", "wrong_tiles"])
+def test_corrupt_bundle_is_reported_and_changes_nothing(btf_bundle, tmp_path, damage):
+    import json
+
+    copy = tmp_path / "copy.loom"
+    shutil.copytree(btf_bundle, copy)
+    bpy.ops.mesh.primitive_plane_add()
+    assert bpy.ops.loomlight.load_bundle(filepath=str(copy)) == {'FINISHED'}
+    if damage == "garbage_exr":
+        (copy / "btf.exr").write_bytes(b"garbage")
+    elif damage == "missing_exr":
+        (copy / "btf.exr").unlink()
+    else:
+        manifest = json.loads((copy / "bundle.json").read_text())
+        manifest["products"]["btf"]["views"] = manifest["products"]["btf"]["views"][:3]
+        (copy / "bundle.json").write_text(json.dumps(manifest))
+    before = data_state()
+    with pytest.raises(RuntimeError) as info:
+        bpy.ops.loomlight.apply_material()
+    print(f"{damage}: {info.value}")
+    assert "Traceback" not in str(info.value) and str(copy) in str(info.value)
+    assert data_state() == before
+
+
+# -- CPU reference -----------------------------------------------------------------
+
+
+def test_interpolation_is_continuous_as_the_light_rotates(btf_bundle):
+    """Rotating the light by 0.25° steps: no jump above the bilinear bound of the grid data."""
+    from loomlight.precompute import cloth_model
+
+    model = open_model(btf_bundle)
+    uv = cloth_model.pixel_uvs(16, 16)
+    # A ring at 50° from the normal, then a meridian through the zenith (where p has no pole).
+    az = np.radians(np.arange(0.0, 360.0, 0.25))
+    ring = np.stack([np.sin(np.radians(50)) * np.cos(az), np.sin(np.radians(50)) * np.sin(az),
+                     np.full_like(az, np.cos(np.radians(50)))], -1)
+    th = np.radians(np.arange(-80.0, 80.0, 0.25))
+    meridian = np.stack([np.sin(th) * np.cos(0.3), np.sin(th) * np.sin(0.3), np.cos(th)], -1)
+    rgb = model.tiles[:, :-1, ..., :3]
+    # Largest difference between neighbouring light nodes (same view node, same texel).
+    g = model.grid_lights
+    nodes = rgb.reshape(rgb.shape[0], g, g, *rgb.shape[2:])
+    d_max = max(np.abs(np.diff(nodes, axis=1)).max(), np.abs(np.diff(nodes, axis=2)).max())
+    view = np.array([0.2, -0.1, 0.97])
+    for path in (ring, meridian):
+        vals = np.stack([model.lookup(uv, l, view)[..., :3] for l in path])
+        jumps = np.abs(np.diff(vals, axis=0)).max(axis=(1, 2, 3))
+        c = (cloth_model.hemisphere_to_grid(path) + 1) * 0.5 * (g - 1)
+        step = np.abs(np.diff(c, axis=0)).sum(axis=1)  # |Δc_x| + |Δc_y| per step
+        bound = step * d_max + 1e-6
+        assert np.all(jumps <= bound), f"jump {jumps.max():.4f} above the bilinear bound"
+        # Popping (nearest node) would jump by up to d_max at once; here every step is a small fraction of it.
+        assert jumps.max() < 0.05 * d_max
+    assert d_max > 0.05, "the BTF should vary with the light"
+
+
+def test_cpu_reference_matches_the_btf_at_grid_nodes(btf_bundle):
+    """At a grid node the blend is the resampled BTF itself (precompute.btf.sample there)."""
+    from loomlight.precompute import bundle, btf, cloth_model
+
+    model = open_model(btf_bundle)
+    b = bundle.open(btf_bundle)
+    uv = cloth_model.pixel_uvs(16, 16)
+    dirs = cloth_model.grid_directions(GRID)
+    l, v = dirs[5], dirs[10]  # interior nodes
+    got = model.lookup(uv, l, v)
+    want = btf.sample(b.btf, uv, l, v)
+    assert np.abs(got[..., :3] - want[..., :3]).max() < 1e-3 * max(1.0, want.max())
+
+
+# -- renders -----------------------------------------------------------------------
+
+
+def btf_material(bundle_path, plane, *, per_light: bool):
+    from loomlight.addon import materials, nodes_btf
+    from loomlight.precompute import bundle
+
+    b = bundle.open(bundle_path)
+    mat = materials.build_btf_material(b, bpy.context.scene, interpolation='Closest', tiling=TILING, grid=GRID)
+    plane.data.materials.append(mat)
+    if not per_light:
+        group = mat.node_tree.nodes[nodes_btf.group_name(b.name)]
+        mat.node_tree.links.new(group.outputs["Key Light"], mat.node_tree.nodes["EEVEE Output"].inputs["Surface"])
+    return mat
+
+
+def world_colour(colour):
+    bpy.context.scene.world.node_tree.nodes["Background"].inputs[0].default_value = (*colour, 1.0)
+
+
+def reference(model, sun, *, strength=1.0):
+    from loomlight.precompute import cloth_model
+
+    light = np.array(sun.matrix_world.to_3x3().col[2])
+    e = sun.data.energy * np.array(sun.data.color)
+    lin = model.shade(cloth_model.pixel_uvs(SIZE, SIZE), light, (0.0, 0.0, 1.0), e, tiling=TILING,
+                      ambient=WORLD, background=WORLD, strength=strength)
+    return np.round(cloth_model.to_srgb(lin) * 255.0) / 255.0
+
+
+@pytest.mark.skipif(not hasattr(bpy.types, "ShaderNodeLightAccumulation"), reason="needs EEVEE's per-light nodes")
+def test_per_light_eevee_matches_cpu_model_and_shows_the_holes(btf_bundle, tmp_path):
+    from loomlight.precompute import cloth_model
+
+    plane, sun = _cloth.plane_scene(SIZE, sun_rotation=(50.0, 0.0, 30.0), strength=2.5)
+    world_colour(WORLD)
+    mat = btf_material(btf_bundle, plane, per_light=True)
+    assert mat.loomlight.light_mode == 'PER_LIGHT'
+    t0 = time.perf_counter()
+    gpu = _cloth.render_png(tmp_path / "btf_per_light.png")
+    seconds = time.perf_counter() - t0
+    model = open_model(btf_bundle)
+    ref = reference(model, sun)
+    diff = np.abs(gpu - ref)
+    print(f"BTF per-light: max |GPU - CPU| = {diff.max() * 255:.2f}/255, mean {diff.mean() * 255:.3f}/255, "
+          f"render {seconds:.1f} s")
+    assert ref.max() > 0.3, "the test scene should be lit"
+    assert diff.max() <= TOLERANCE + 1e-6
+    # Holes: where the coverage is low the background shows through (and closing them changes those pixels).
+    alpha = model.lookup(cloth_model.pixel_uvs(SIZE, SIZE), (0, 0, 1), (0, 0, 1), tiling=TILING)[..., 3]
+    holes = alpha < 0.2
+    print(f"coverage from the zenith: min {alpha.min():.3f}, {holes.sum()} hole pixels (< 0.2)")
+    assert holes.sum() >= 8, "the plain weave has holes between the yarns"
+    bg = cloth_model.to_srgb(np.asarray(WORLD))
+    assert np.all(gpu[holes][:, 2] > gpu[holes][:, 0]), "blue background through the holes"
+    closed = reference(model, sun, strength=0.0)  # holes closed: the yarn colour there
+    assert np.all(np.abs(closed[holes] - bg).max(axis=-1) > np.abs(gpu[holes] - bg).max(axis=-1))
+
+
+def test_key_light_eevee_matches_cpu_model(btf_bundle, tmp_path):
+    plane, sun = _cloth.plane_scene(SIZE, sun_rotation=(35.0, 0.0, -110.0), strength=3.0)
+    world_colour(WORLD)
+    sun.data.color = (1.0, 0.9, 0.8)
+    btf_material(btf_bundle, plane, per_light=False)
+    t0 = time.perf_counter()
+    gpu = _cloth.render_png(tmp_path / "btf_key_light.png")
+    seconds = time.perf_counter() - t0
+    ref = reference(open_model(btf_bundle), sun)
+    diff = np.abs(gpu - ref)
+    print(f"BTF key light: max |GPU - CPU| = {diff.max() * 255:.2f}/255, mean {diff.mean() * 255:.3f}/255, "
+          f"render {seconds:.1f} s")
+    assert diff.max() <= TOLERANCE + 1e-6
+
+
+def test_cycles_renders_the_btf_material(btf_bundle, tmp_path):
+    from loomlight.addon import materials
+    from loomlight.precompute import bundle
+
+    plane, sun = _cloth.plane_scene(16, engine='CYCLES')
+    scene = bpy.context.scene
+    scene.cycles.samples = 1
+    scene.cycles.device = 'CPU'
+    plane.data.materials.append(materials.build_btf_material(bundle.open(btf_bundle), scene))
+    t0 = time.perf_counter()
+    pixels = _cloth.render_png(tmp_path / "btf_cycles.png")
+    print(f"BTF Cycles: render {time.perf_counter() - t0:.1f} s")
+    assert np.isfinite(pixels).all() and pixels.mean() > 0.05, "the key light lights the cloth in Cycles"
