@@ -99,18 +99,67 @@ def job_preset(settings, preset: Path, workdir: Path) -> Path:
     return out
 
 
+def tile_object_preset(settings, workdir: Path) -> Path:
+    """A ``[tile]`` preset in ``workdir`` for the scene's tile object, as it is now (hand edits included).
+
+    The object's mesh goes to ``tile.ply`` with its period
+    (:func:`tile_objects.mesh_tile_from_object`); its material slots become
+    ``[[materials]]`` (:func:`tile_objects.micro_brdf_of`: the current
+    colours, the preset's lobes); the panel's directions and bounces, and
+    the BTF settings, go to ``[bake]``.
+    """
+    from ..precompute import meshio, presets
+    from . import tile_objects
+
+    obj = settings.tile_object
+    if obj is None:
+        raise InputError("choose the tile object to bake")
+    mesh = tile_objects.mesh_tile_from_object(obj)
+    if mesh.period is None:
+        raise InputError(f"tile object {obj.name!r} is not periodic: a mesh bake needs a repeating tile")
+    slots = [slot.material for slot in obj.material_slots] or [None]
+    count = max(mesh.material_count, len(slots))
+    materials = []
+    for k in range(count):
+        mat = slots[k] if k < len(slots) else None
+        label = (mat.get(tile_objects.MATERIAL_NAME_PROP) if mat is not None else None) or \
+            (mat.name if mat is not None else f"material {k}")
+        materials.append(tile_objects.micro_brdf_of(mat, str(label)))
+    meshio.write_ply(workdir / "tile.ply", mesh)
+    n = int(settings.btf_directions)
+    data = {
+        "schema": 1,
+        "name": _bundle_name(obj.name),
+        "description": f"tile object {obj.name!r}",
+        "tile": {"file": "tile.ply"},
+        "materials": materials,
+        "bake": {"directions": int(settings.directions), "bounces": int(settings.bounces),
+                 "btf_views": n, "btf_lights": n, "btf_resolution": int(settings.btf_resolution)},
+    }
+    out = workdir / "tile.toml"
+    out.write_text(toml_document(data), encoding="utf-8")
+    presets.load(out)  # every problem reported before anything starts
+    return out
+
+
+def _bundle_name(name: str) -> str:
+    """A preset name ``[a-z0-9][a-z0-9_-]*`` from an object name."""
+    import re
+
+    slug = re.sub(r"[^a-z0-9_-]+", "-", name.lower()).strip("-_")
+    return slug if slug and slug[0].isalnum() else f"tile-{slug}".strip("-") or "tile"
+
+
 def bake_job(settings, out: Path, *, force: bool, preset: Path | None = None) -> jobs.Job:
     """The :class:`jobs.Job` baking the scene's preset (or ``preset``) into ``out``."""
-    if preset is None and settings.source == 'TILE_OBJECT':
-        obj = settings.tile_object
-        if obj is None:
-            raise InputError("choose the tile object to bake")
-        raise InputError(f"baking tile object {obj.name!r} needs the mesh-tile bake, "
-                         "which this version of the backend does not have yet; bake a preset")
-    preset = preset or preset_path(settings)
     workdir = Path(tempfile.mkdtemp(prefix="loomlight-job-"))
     try:
-        job_file = job_preset(settings, preset, workdir)
+        if preset is None and settings.source == 'TILE_OBJECT':
+            preset = tile_object_preset(settings, workdir)
+            job_file = preset
+        else:
+            preset = preset or preset_path(settings)
+            job_file = job_preset(settings, preset, workdir)
     except BaseException:
         shutil.rmtree(workdir, ignore_errors=True)
         raise
@@ -183,6 +232,11 @@ class LOOMLIGHT_OT_rebake(jobs.JobOperatorMixin, bpy.types.Operator):
         if not s.bundle_path:
             raise InputError("load or bake a bundle first")
         b = bundles.open_bundle(s.bundle_path)
+        tile = s.tile_object
+        if (s.source == 'TILE_OBJECT' and tile is not None
+                and b.manifest.get("provenance", {}).get("preset") == _bundle_name(tile.name)):
+            # Baked from this tile object: bake it again as it is now.
+            return bake_job(s, b.path, force=True)
         source = b.manifest.get("provenance", {}).get("preset_file")
         if not source or not Path(source).is_file():
             raise InputError(f"{b.path.name} does not name an existing preset file to rebake from")

@@ -314,12 +314,13 @@ def _materials(prefix: str, names, preset, count: int) -> list:
     specs = tuple(getattr(preset, "materials", ())) if preset is not None else ()
     mats = []
     for k in range(count):
-        if k < len(specs):
-            name, albedo = specs[k].name, specs[k].albedo
+        spec = specs[k] if k < len(specs) else None
+        if spec is not None:
+            name, albedo = spec.name, spec.albedo
         else:
             name = names[k] if k < len(names) and names[k] else f"material {k}"
             albedo = PALETTE[k % len(PALETTE)]
-        mats.append(tile_objects.ensure_material(prefix, name, albedo))
+        mats.append(tile_objects.ensure_material(prefix, name, albedo, spec))
     return mats
 
 
