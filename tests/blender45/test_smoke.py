@@ -1,4 +1,4 @@
-"""Blender 4.5 LTS smoke run: install the zip, register, bake, build both node groups, one EEVEE render.
+"""Blender 4.5 LTS smoke run: install the zip, register, bake, build both cloth node groups, one EEVEE render.
 
 Blender 4.5 has no per-light shader nodes, so the cloth materials must come
 up in the key-light mode; the render must show the lit cloth (not black, not
@@ -54,20 +54,24 @@ def test_register_unregister_twice(installed):
 
 
 def _scene(size=32):
+    """Two 2×2 planes side by side under an orthographic camera and a sun."""
     bpy.ops.wm.read_homefile(use_empty=True)
     scene = bpy.context.scene
-    scene.render.engine = 'BLENDER_EEVEE_NEXT' if 'BLENDER_EEVEE_NEXT' in {
-        e.identifier for e in bpy.types.RenderSettings.bl_rna.properties['engine'].enum_items} else 'BLENDER_EEVEE'
-    scene.render.resolution_x = scene.render.resolution_y = size
+    engines = {e.identifier for e in bpy.types.RenderSettings.bl_rna.properties['engine'].enum_items}
+    scene.render.engine = 'BLENDER_EEVEE_NEXT' if 'BLENDER_EEVEE_NEXT' in engines else 'BLENDER_EEVEE'
+    scene.render.resolution_x = 2 * size
+    scene.render.resolution_y = size
     scene.render.resolution_percentage = 100
     scene.view_settings.view_transform = 'Standard'
     scene.eevee.taa_render_samples = 1
-    bpy.ops.mesh.primitive_plane_add(size=2)
-    plane = bpy.context.object
+    planes = []
+    for x in (-1.0, 1.0):
+        bpy.ops.mesh.primitive_plane_add(size=2, location=(x, 0.0, 0.0))
+        planes.append(bpy.context.object)
     cam = bpy.data.objects.new("camera", bpy.data.cameras.new("camera"))
     scene.collection.objects.link(cam)
     cam.data.type = 'ORTHO'
-    cam.data.ortho_scale = 2.0
+    cam.data.ortho_scale = 4.0
     cam.location = (0.0, 0.0, 5.0)
     scene.camera = cam
     sun = bpy.data.objects.new("sun", bpy.data.lights.new("sun", 'SUN'))
@@ -75,41 +79,57 @@ def _scene(size=32):
     sun.data.energy = 3.0
     sun.rotation_euler = (math.radians(40.0), 0.0, math.radians(30.0))
     bpy.context.view_layer.update()
-    return scene, plane, sun
+    return scene, planes, sun
+
+
+def _bake(scene, preset_name, tmp_path):
+    s = scene.loomlight
+    preset = tmp_path / preset_name
+    preset.write_text((REPO / "tests" / "blender45" / preset_name).read_text())
+    s.preset_file = str(preset)
+    s.output = str(tmp_path / preset.with_suffix(".loom").name)
+    t0 = time.perf_counter()
+    assert bpy.ops.loomlight.bake() == {'FINISHED'}
+    print(f"bake {preset_name}: {time.perf_counter() - t0:.1f} s")
+    assert (tmp_path / preset.with_suffix(".loom").name / "bundle.json").is_file()
+
+
+def _apply_to(plane, kind='AUTO'):
+    for obj in bpy.context.view_layer.objects:
+        obj.select_set(obj is plane)
+    bpy.context.view_layer.objects.active = plane
+    assert bpy.ops.loomlight.apply_material(kind=kind) == {'FINISHED'}
 
 
 def test_bake_build_groups_and_render(installed, tmp_path):
-    scene, plane, sun = _scene()
+    scene, (left, right), sun = _scene()
     s = scene.loomlight
-    preset = tmp_path / "smoke.toml"
-    preset.write_text((REPO / "tests" / "blender45" / "smoke.toml").read_text())
-    s.preset_file = str(preset)
-    s.output = str(tmp_path / "smoke.loom")
-    t0 = time.perf_counter()
-    assert bpy.ops.loomlight.bake() == {'FINISHED'}
-    print(f"bake: {time.perf_counter() - t0:.1f} s")
-    assert (tmp_path / "smoke.loom" / "bundle.json").is_file()
-    plane.select_set(True)
-    bpy.context.view_layer.objects.active = plane
     if hasattr(s, "key_light"):
         s.key_light = sun
-    assert bpy.ops.loomlight.apply_material() == {'FINISHED'}
-    groups = {g.name for g in bpy.data.node_groups}
-    assert any("heightfield" in g.lower() for g in groups), groups
+    # Heightfield cloth on the left plane.
+    _bake(scene, "smoke.toml", tmp_path)
+    _apply_to(left)
     n_groups = len(bpy.data.node_groups)
-    assert bpy.ops.loomlight.apply_material() == {'FINISHED'}  # idempotent
+    _apply_to(left)  # idempotent
     assert len(bpy.data.node_groups) == n_groups
-    assert bpy.ops.loomlight.apply_material(kind='BRDF') == {'FINISHED'}
-    assert bpy.ops.loomlight.apply_material() == {'FINISHED'}
-    # One EEVEE render with the heightfield cloth (key-light mode on 4.5).
+    _apply_to(left, 'BRDF')
+    _apply_to(left)
+    assert left.active_material.loomlight.kind == 'HEIGHTFIELD'
+    # BTF cloth (a mesh bake) on the right plane.
+    _bake(scene, "smoke-weave.toml", tmp_path)
+    _apply_to(right)
+    assert right.active_material.loomlight.kind == 'BTF'
+    assert len(bpy.data.node_groups) > n_groups
+    # One EEVEE render of both (key-light mode on 4.5).
     scene.render.filepath = str(tmp_path / "smoke.png")
     t0 = time.perf_counter()
     bpy.ops.render.render(write_still=True)
     print(f"EEVEE render: {time.perf_counter() - t0:.1f} s")
     img = bpy.data.images.load(str(tmp_path / "smoke.png"))
     px = np.array(img.pixels[:], dtype=np.float32).reshape(img.size[1], img.size[0], img.channels)[..., :3]
-    mean = px.reshape(-1, 3).mean(axis=0)
-    assert px.max() > 0.05, "render is black"
-    pink = (mean[0] > 0.8) & (mean[2] > 0.8) & (mean[1] < 0.2)
-    assert not pink, "shader failed to compile (pink)"
-    assert px.std() > 1e-3, "render is flat: no cloth structure"
+    w = px.shape[1] // 2
+    for half, name in ((px[:, :w], "heightfield"), (px[:, w:], "BTF")):
+        mean = half.reshape(-1, 3).mean(axis=0)
+        assert half.max() > 0.05, f"{name} cloth renders black"
+        assert not ((mean[0] > 0.8) & (mean[2] > 0.8) & (mean[1] < 0.2)), f"{name} shader failed (pink)"
+        assert half.std() > 1e-3, f"{name} cloth renders flat"
