@@ -1,7 +1,7 @@
 """Benchmarks of mesh tiles (thesis 7.4): ``python -m precompute.bench mesh``.
 
 Measured side by side in one run on the same inputs (never timed unit
-tests), on the knit preset ``jersey-wool`` as a vertex table of 3,328
+tests), on one course of the knit preset ``jersey-wool`` as a vertex table of about 3,600
 entries — the thesis's sofa model of Fig. 7.8(c) had about 3,400 vertices
 in a 64×64 table:
 
@@ -73,7 +73,12 @@ def _workload():
     from . import presets
     from .surface import prepare_mesh
 
+    from dataclasses import replace
+
     p = presets.load(str(presets.PRESETS_DIR / PRESET))
+    # One course of the preset's stitch (the preset tiles two): about the
+    # thesis's workload size (a 64×64 texture; the sofa's ~3,400 vertices).
+    p = replace(p, knit=replace(p.knit, rows=1))
     mesh, _ = prepare_mesh(p.mesh())
     return p, mesh
 

@@ -203,6 +203,129 @@ def from_atlas(atlas: np.ndarray, count: int, tile: tuple[int, int]) -> np.ndarr
     return out
 
 
+#: Entries per row of a vertex-table image (:func:`to_table_image`).
+TABLE_WIDTH = 1024
+
+
+def table_width(count: int) -> int:
+    """Columns of the table image of ``count`` entries: ``min(count, TABLE_WIDTH)`` (at least 1)."""
+    return max(1, min(int(count), TABLE_WIDTH))
+
+
+def to_table_image(values: np.ndarray) -> np.ndarray:
+    """(T,C) per-entry values → (ceil(T/W), W, C) image, entry e at row e // W, column e % W (zero padded)."""
+    v = np.asarray(values)
+    if v.ndim == 1:
+        v = v[:, None]
+    t, c = v.shape
+    w = table_width(t)
+    rows = -(-t // w)
+    out = np.zeros((rows * w, c), dtype=v.dtype)
+    out[:t] = v
+    return out.reshape(rows, w, c)
+
+
+def from_table_image(image: np.ndarray, count: int) -> np.ndarray:
+    """Inverse of :func:`to_table_image`: (rows, W, C) → (T,C)."""
+    a = np.asarray(image)
+    if a.ndim == 2:
+        a = a[..., None]
+    w = table_width(count)
+    if a.shape[1] != w or a.shape[0] * a.shape[1] < count:
+        raise BundleError(f"table image of {a.shape[1]}×{a.shape[0]} does not hold {count} entries in rows of {w}")
+    return a.reshape(-1, a.shape[2])[:count]
+
+
+class SurfaceData:
+    """The surface discretization of a mesh bundle (``Bundle.surface``).
+
+    Attributes
+    ----------
+    kind : str
+        ``"atlas"`` or ``"vertices"``.
+    shape : tuple
+        (rows, cols) of the atlas, (T,) of the vertex table.
+    positions : (T,3) float32
+        Tile-space point of each sample (gutter texels: their source's).
+    normals : (T,3) float32
+        Unit smooth normals.
+    material : (T,) int32
+        Material id per sample.
+    sample : (T,) int8
+        1 for samples (they cast rays), 2 for atlas gutter texels (copies
+        of their nearest sample), 0 for empty texels.
+    area : (T,) float32
+        Surface area each sample stands for.
+    """
+
+    def __init__(self, kind, shape, positions, normals, material, sample, area):
+        self.kind = kind
+        self.shape = tuple(shape)
+        self.positions = positions
+        self.normals = normals
+        self.material = material
+        self.sample = sample
+        self.area = area
+
+    @property
+    def n_samples(self) -> int:
+        return int(np.prod(self.shape))
+
+    @property
+    def valid(self) -> np.ndarray:
+        """(T,) bool: the entries that are samples."""
+        return self.sample == 1
+
+    def __repr__(self) -> str:
+        return f"<SurfaceData {self.kind} {self.shape}>"
+
+
+class MeshVisibilityData:
+    """The visibility of a mesh bundle's surface samples (``Bundle.visibility`` of a mesh bundle).
+
+    Attributes
+    ----------
+    kind : str
+        ``"atlas"`` or ``"vertices"``.
+    directions : (N,3) float64
+    shape : tuple
+        Sample shape (T = prod(shape)).
+    hit, escaped, traced : (N,T) bool
+        The ray of sample p along d_i hit the geometry / left it / was cast
+        at all (samples only, above the tangent plane).
+    distance : (N,T) float32
+        Distance to the hit (or to where an escaped ray left the slab).
+    hit_uv : (N,T,2) float32 or None
+        Atlas: atlas UV of each hit (NaN where there is none).
+    hit_entry : (N,T) int64 or None
+        Vertex table: the table entry nearest to each hit (-1 where none).
+    normals : (T,3) float32
+        Sample normals (for :meth:`regions.ShadowFractions.fit`).
+    """
+
+    def __init__(self, kind, directions, shape, hit, escaped, traced, distance, normals,
+                 hit_uv=None, hit_entry=None, direction_set=None):
+        self.kind = kind
+        self.directions = directions
+        self.shape = tuple(shape)
+        self.hit = hit
+        self.escaped = escaped
+        self.traced = traced
+        self.distance = distance
+        self.normals = normals
+        self.hit_uv = hit_uv
+        self.hit_entry = hit_entry
+        self.direction_set = direction_set
+
+    def blocked_fraction(self) -> np.ndarray:
+        """(T,) float32: fraction of the traced rays of each sample that hit something."""
+        n = self.traced.sum(axis=0)
+        return np.where(n > 0, self.hit.sum(axis=0) / np.maximum(n, 1), 0.0).astype(np.float32)
+
+    def __repr__(self) -> str:
+        return f"<MeshVisibilityData {self.kind} {len(self.directions)} directions × {self.shape}>"
+
+
 # ------------------------------------------------------------------ reading
 class Bundle:
     """A bundle on disk; products are read on first access.
@@ -276,9 +399,103 @@ class Bundle:
         n = self._read(self._product("normals")["file"])[..., :3].astype(np.float64)
         return (n / np.linalg.norm(n, axis=-1, keepdims=True)).astype(np.float32)
 
+    @property
+    def is_mesh(self) -> bool:
+        """Whether this is a bundle of a mesh tile (weave, knit or mesh file)."""
+        return self.manifest.get("kind") == "mesh"
+
+    @cached_property
+    def surface(self) -> SurfaceData:
+        """Surface discretization of a mesh bundle: ``kind``, ``shape``, ``positions``, ``normals``, ``material``."""
+        p = self._product("surface")
+        shape = tuple(int(x) for x in p["shape"])
+        t = int(np.prod(shape))
+
+        def per_sample(name, channels):
+            img = self._read(p["files"][name])[..., :channels]
+            if p["kind"] == "atlas":
+                if img.shape[:2] != shape:
+                    raise BundleError(f"{self.path}: {p['files'][name]} is {img.shape[:2]}, expected {shape}")
+                return img.reshape(t, channels)
+            return from_table_image(img, t)
+
+        pos = per_sample("position", 4)
+        nrm = per_sample("normal", 3).astype(np.float64)
+        ln = np.linalg.norm(nrm, axis=1, keepdims=True)
+        nrm = np.where(ln > 0, nrm / np.where(ln > 0, ln, 1.0), 0.0).astype(np.float32)
+        mat = per_sample("material", 2)
+        return SurfaceData(kind=p["kind"], shape=shape, positions=pos[:, :3].astype(np.float32), normals=nrm,
+                           material=np.rint(mat[:, 0]).astype(np.int32),
+                           sample=np.rint(pos[:, 3]).astype(np.int8), area=mat[:, 1].astype(np.float32))
+
+    @cached_property
+    def shadow_fractions(self):
+        """:class:`~precompute.regions.ShadowFractions` of a mesh bundle's surface samples (thesis 7.2)."""
+        from .regions import ShadowFractions
+
+        p = self._product("shadow_fractions")
+        centres = np.asarray(p["centres"], dtype=np.float64).reshape(-1, 3)
+        shape = tuple(int(x) for x in p["shape"])
+        t = int(np.prod(shape))
+        packed = []
+        for f in p["files"]:
+            img = self._read(f)[..., :4]
+            packed.append(img.reshape(shape + (4,)) if p["kind"] == "atlas" else from_table_image(img, t))
+        return ShadowFractions.unpack(np.stack(packed), centres, float(p["exponent"]))
+
+    def _mesh_visibility(self) -> MeshVisibilityData:
+        p = self._product("visibility")
+        n = len(self.directions)
+        shape = tuple(int(x) for x in p["shape"])
+        t = int(np.prod(shape))
+        img = self._read(p["file"])
+        if p["kind"] == "atlas":
+            stack = from_atlas(img[..., :4], n, shape).reshape(n, t, 4)
+            flag = stack[..., 3]
+            dist = stack[..., 2]
+        else:
+            if img.shape[:2] != (n, t):
+                raise BundleError(f"{self.path}: {p['file']} is {img.shape[:2]}, expected {(n, t)}")
+            stack = img.reshape(n, t, -1)
+            flag = stack[..., 2]
+            dist = stack[..., 1]
+        hit = flag > 0.5
+        traced = flag > -0.5
+        surf = self.surface
+        out = MeshVisibilityData(kind=p["kind"], directions=self.directions, shape=shape, hit=hit,
+                                 escaped=traced & ~hit, traced=traced, distance=dist.astype(np.float32),
+                                 normals=surf.normals, direction_set=self.direction_set)
+        if p["kind"] == "atlas":
+            uv = stack[..., :2].astype(np.float32).copy()
+            uv[~hit] = np.nan
+            out.hit_uv = uv
+        else:
+            out.hit_entry = np.where(hit, np.rint(stack[..., 0]), -1).astype(np.int64)
+        return out
+
     @cached_property
     def material(self) -> dict:
-        """Micro BRDF maps: ``albedo`` (H,W,3), ``specular`` (H,W), ``exponent`` (H,W), ``blinn`` (H,W) bool."""
+        """Micro BRDF maps: ``albedo`` (H,W,3), ``specular`` (H,W), ``exponent`` (H,W), ``blinn`` (H,W) bool.
+
+        Mesh bundles: per material id instead — ``names`` (list of str),
+        ``albedo`` (M,3), ``specular`` (M,), ``exponent`` (M,), ``blinn`` (M,)
+        bool, ``lobe`` (list of str) and ``materials`` (the manifest's dicts).
+        """
+        if self.is_mesh:
+            p = self._product("mesh_materials")
+            mats = p["materials"]
+            names = list(p.get("names") or [])
+            names = [names[i] if i < len(names) and names[i] else (m.get("name") or f"material {i}")
+                     for i, m in enumerate(mats)]
+            return {
+                "names": names,
+                "albedo": np.asarray([m["albedo"] for m in mats], dtype=np.float32).reshape(-1, 3),
+                "specular": np.asarray([m["specular"] for m in mats], dtype=np.float32),
+                "exponent": np.asarray([m["exponent"] for m in mats], dtype=np.float32),
+                "blinn": np.asarray([m["lobe"] == "blinn-phong" for m in mats], dtype=bool),
+                "lobe": [m["lobe"] for m in mats],
+                "materials": mats,
+            }
         p = self._product("material")
         a = self._read(p["file"])
         lobe = self._read(p["lobe_file"])
@@ -297,9 +514,14 @@ class Bundle:
 
     @cached_property
     def visibility(self):
-        """The :class:`~precompute.visibility.HeightfieldVisibility` stored in the bundle."""
+        """The :class:`~precompute.visibility.HeightfieldVisibility` stored in the bundle.
+
+        For a mesh bundle: :class:`MeshVisibilityData` of its surface samples.
+        """
         from .visibility import HeightfieldVisibility
 
+        if self.is_mesh:
+            return self._mesh_visibility()
         p = self._product("visibility")
         rows, cols = self.tile["resolution"]
         n = len(self.directions)
@@ -416,7 +638,9 @@ class Bundle:
             "provenance": m.get("provenance", {}),
         }
         for name, p in self.products.items():
-            out["products"][name] = {k: v for k, v in p.items() if k not in ("lights", "views", "maps")}
+            out["products"][name] = {k: v for k, v in p.items() if k not in ("lights", "views", "maps", "centres")}
+            if "centres" in p:
+                out["products"][name]["regions"] = len(p["centres"])
             if "lights" in p:
                 out["products"][name]["lights"] = len(p["lights"])
             if "views" in p and isinstance(p["views"], list):

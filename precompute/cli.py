@@ -286,6 +286,8 @@ def _add_mesh(p: argparse.ArgumentParser, directions: bool) -> None:
     p.add_argument("--sphere", action="store_true",
                    help="lights and views over the whole sphere: a BSDF with transmission")
     p.add_argument("--seed", type=int, default=0, help="jitter of the ray grid (default 0)")
+    p.add_argument("--products", action="store_true",
+                   help="also store the surface samples, their visibility and shadow fractions (bake always does)")
     if directions:
         p.add_argument("--directions", type=int, default=128, help="transport directions (default 128)")
         p.add_argument("--domain", choices=("sphere", "hemisphere"), default="sphere",
@@ -325,7 +327,7 @@ def _run_mesh_job(args, products, overrides) -> int:
         name=Path(args.out).stem, mesh=mesh, materials=[material] * max(1, mesh.material_count),
         settings=settings, products=tuple(products), discretization=args.discretization,
         resolution=args.resolution, max_edge=args.max_edge, sphere=args.sphere, rays=args.rays,
-        source={"mesh_file": str(Path(args.mesh).absolute())},
+        source={"mesh_file": str(Path(args.mesh).absolute())}, surface_products=bool(args.products),
     )
     path = pipeline.run_mesh_job(job, args.out, force=args.force, progress=_progress(args),
                                  max_memory=args.max_memory, threads=args.threads)
@@ -392,11 +394,36 @@ def cmd_inspect(args) -> int:
           f"{'periodic' if t['periodic'] else 'not periodic'}")
     d = s["directions"]
     print(f"  directions: {d.get('count')} over the {d.get('domain')} ({d.get('method')})")
+    if s["kind"] == "mesh":
+        _print_mesh_inspect(b)
     for name, p in s["products"].items():
         extra = ", ".join(f"{k}={_short(v)}" for k, v in p.items() if k not in ("file", "files", "lobe_file", "materials"))
         print(f"  {name}" + (f": {extra}" if extra else ""))
     print(f"  size: {s['bytes'] / 2**20:.2f} MiB; made by loomlight {s['provenance'].get('version')}")
     return 0
+
+
+def _print_mesh_inspect(b) -> None:
+    """The mesh-specific lines of ``inspect``: mesh, surface samples, materials, shadow statistics."""
+    t = b.tile
+    print(f"  mesh: {t.get('vertices')} vertices, {t.get('faces')} triangles, z {_short(t.get('z_range'))}")
+    p = b.products.get("surface")
+    if p is not None:
+        if p["kind"] == "atlas":
+            print(f"  surface: atlas {p['shape'][0]}×{p['shape'][1]} texels, {p['samples']} samples")
+        else:
+            print(f"  surface: vertex table of {p['shape'][0]} entries "
+                  f"(table images {p['layout']['table_width']} wide)")
+    m = b.material
+    print("  materials: " + ", ".join(
+        f"{n} (albedo {', '.join(f'{x:.2f}' for x in a)}, ks {k:g}, n {e:g} {lobe})"
+        for n, a, k, e, lobe in zip(m["names"], m["albedo"], m["specular"], m["exponent"], m["lobe"])))
+    if "visibility" in b.products:
+        st = b.manifest.get("statistics", {})
+        v = b.products["visibility"]
+        print(f"  visibility: {len(b.directions)} directions per sample, mean blocked fraction "
+              f"{st.get('blocked_fraction_mean', float('nan')):.3f}, {v.get('capped', 0)} rays capped "
+              f"at {v.get('max_reentries')} re-entries")
 
 
 def cmd_contact_sheet(args) -> int:

@@ -138,6 +138,10 @@ def cmd_model(args) -> int:
             raise InputError(f"--res: preset {preset.name!r} is a heightfield preset with its own resolution "
                              f"{res[0]}×{res[1]} (H×W); leave --res out")
         mesh = preset.mesh()
+    elif preset.kind == "tile":
+        if args.strands:
+            raise InputError(f"--strands: preset {preset.name!r} is a mesh-file tile, it has no strands")
+        mesh = preset.mesh()
     else:
         cloth = preset.cloth()
         mesh = preset.mesh(cloth)

@@ -39,6 +39,22 @@ Dirac peak of light passing straight through — a BSDF.
 Open sheets (a single-sided surface) are shaded on the side the viewer
 sees: the normals of a back-facing hit are flipped for the direct term.
 Indirect light reaches only the side the surface's normals point to.
+
+Energy. Smooth (interpolated, renormalized) normals do not integrate to
+the triangles' normals: on a coarse bumpy sheet they intercepted 2–3 %
+more flux from a distant light than the triangles' projected area, and
+with albedo 1 the hemispherical reflectance came out above 1. Per light,
+the irradiance cosine of the direct term at the hits is scaled by
+:meth:`TileRays.flux_scale` = min(1, geometric flux / smooth-normal flux)
+over the whole tile (a 16-point quadrature per triangle), and that of
+the transport's samples by the same ratio over the samples
+(:meth:`MeshGonio._sample_scale`). Only a gain is corrected, with one
+number per light, so the shading pattern — and the agreement with
+renderers that shade with the same smooth normals — is kept. Each gather
+of the dependent-test transport is in addition scaled down (never up) so
+the samples receive no more flux than was sent into the geometry
+(:meth:`MeshGonio._conserve_factor`; the discrete gather gains 1–2 % under
+grazing light).
 """
 
 from __future__ import annotations
@@ -198,6 +214,12 @@ class TileRays:
         fl = np.linalg.norm(fn, axis=1)
         self.face_normals = fn / np.where(fl > 0, fl, 1.0)[:, None]
         self.vertex_normals = None if mesh.normals is None else np.asarray(mesh.normals, np.float64)
+        #: Renormalized smooth normals at a 16-point quadrature of every triangle, (F,P,3) float32,
+        #: and the triangle areas (see :meth:`flux_scale`).
+        self._quad = None
+        if self.vertex_normals is not None:
+            self._quad = (smooth_quadrature(v, f, self.vertex_normals, self.face_normals),
+                          0.5 * fl)
 
     # ---------------------------------------------------------------- rays
     def trace_view(self, view, points: np.ndarray) -> ViewRays:
@@ -242,10 +264,44 @@ class TileRays:
         else:
             sn = gn.copy()
         flipped = gn @ v < 0
-        gn = np.where(flipped[:, None], -gn, gn)
-        sn = np.where(flipped[:, None], -sn, sn)
+        fl = np.where(flipped, -1.0, 1.0)[:, None]
         return ViewRays(view=v, hit=hit.reshape(shape), passed=passed.reshape(shape), face=face,
-                        barycentric=bary, position=pos, geo_normal=gn, normal=sn, flipped=flipped)
+                        barycentric=bary, position=pos, geo_normal=fl * gn, normal=fl * sn, flipped=flipped)
+
+    def flux_scale(self, light) -> float:
+        """min(1, Σ_f A_f ⟨n_g, l⟩⁺ / Σ_f ∫_f ⟨n_s, l⟩⁺ dA): how much the smooth normals over-count the flux.
+
+        The flux a distant light puts on the triangles, over what the
+        renormalized interpolated shading normals make of it (both
+        unshadowed, both sides of open sheets counted). The direct term
+        at the hits is scaled by it; 1 where the shading normals do not
+        gain energy (module notes: energy).
+        """
+        if self._quad is None:
+            return 1.0
+        l = np.asarray(light, dtype=np.float64).reshape(3)
+        qn, area = self._quad
+        fn = self.face_normals @ l
+        both = not self._closed
+        geo = float(area @ (np.abs(fn) if both else np.clip(fn, 0.0, None)))
+        c = qn @ l.astype(np.float32)  # (F,P)
+        sm = np.abs(c) if both else np.clip(c, 0.0, None)
+        smooth = float(area @ sm.mean(axis=1, dtype=np.float64))
+        return min(1.0, geo / smooth) if smooth > 0 else 1.0
+
+    @property
+    def _closed(self) -> bool:
+        """Whether every edge of the mesh (periodic twins welded) has two triangles: no open sheet."""
+        c = self.__dict__.get("_closed_v")
+        if c is None:
+            from .surface import periodic_twins
+
+            f = np.asarray(self.mesh.faces, dtype=np.int64)
+            tw = periodic_twins(self.mesh, 1e-5 * float(np.max(self.period)))[f]
+            e = np.sort(np.concatenate([tw[:, [0, 1]], tw[:, [1, 2]], tw[:, [2, 0]]]), axis=1)
+            _, counts = np.unique(e, axis=0, return_counts=True)
+            c = self._closed_v = bool(np.all(counts >= 2))
+        return c
 
     def _shadow(self, rays: Sequence[ViewRays], light: np.ndarray) -> list:
         """Light visibility (H,) float32 of the hits of several views (one trace call)."""
@@ -363,11 +419,14 @@ class MeshGonio(TileRays):
         from . import meshvis
         from .transport import Transport
 
+        #: The surface visibility the lookup table was built from (None when a table was given).
+        self.visibility = None
         if table is None:
             dset = dirmod.make(int(directions)) if isinstance(directions, (int, np.integer)) else directions
             vis = meshvis.surface_visibility(self.surface, dset, threads=self.threads, scene=self.scene,
                                              progress=progress)
             table = meshvis.surface_lookup(self.surface, vis)
+            self.visibility = vis
         return Transport(table, self.sample_brdf)
 
     def sample_light_visibility(self, light: np.ndarray) -> np.ndarray:
@@ -408,17 +467,22 @@ class MeshGonio(TileRays):
         y = np.empty((k, n_l, 3), np.float32)
         for i, l in enumerate(lights):
             vis_s = self.sample_light_visibility(l)
-            e_q = np.clip(t.normals @ l.astype(np.float32), 0.0, None) * vis_s  # irradiance per sample
-            y[:, i] = tr.reflect_light(l) * e_q[t.target_texel][:, None]
+            # Irradiance per sample, scaled where the sample normals over-count the flux.
+            e_q = np.clip(t.normals @ l.astype(np.float32), 0.0, None) * (vis_s * np.float32(self._sample_scale(l)))
+            y[:, i] = self._reflect_light(l, e_q)
         y = y.reshape(k, n_l * 3)
-        z = t.primary(y)
+        # The final (primary) gathers are linear in y: the radiance of all bounces,
+        # each scaled by its conservation factor, is summed first and gathered once.
+        y_sum = y * self._conserve_factor(y, "primary")
         alb = (b.albedo / np.pi)[:, None, :]  # (T,1,3)
         for _ in range(1, self.bounces):
             zs = t.secondary(y)
+            zs *= self._conserve_factor(y, "secondary")
             y = (blocks.pair_sum(zs).reshape(-1, n_l, 3) * alb).reshape(t.n_texels, -1)[t.target_texel]
             if b.has_specular:
                 y = y + blocks.scatter(zs)
-            z = z + t.primary(y)
+            y_sum += y * self._conserve_factor(y, "primary")
+        z = _primary(t, y_sum)
         lam = blocks.pair_sum(z).reshape(-1, n_l, 3) * alb  # (T,B,3), the same toward every view
         vv = np.asarray(views, dtype=np.float32).reshape(-1, 3)
         spec = blocks.gather(z, vv) if b.has_specular else None  # (T,V,3B)
@@ -429,6 +493,80 @@ class MeshGonio(TileRays):
             out[j] = np.asarray(t.filled(g.reshape(t.n_texels, -1)), np.float32).reshape(-1, n_l, 3) \
                 .transpose(1, 0, 2)
         return out
+
+    def _reflect_light(self, l: np.ndarray, e_q: np.ndarray) -> np.ndarray:
+        """Y_0 at the targets, f(q, l → −d_i) · e_q[q] → (K,3) float32.
+
+        The sums of :meth:`Transport.reflect_light` times the irradiance, with
+        what does not depend on the light (per-target normals, outgoing
+        directions, micro BRDF parameters) gathered once per engine.
+        """
+        t, b = self.transport.table, self.transport.brdf
+        c = self.__dict__.get("_target_data")
+        if c is None:
+            q = t.target_texel
+            n = t.normals[q]
+            wo = -t.directions.astype(np.float32)[t.target_dir]
+            c = self._target_data = {
+                "q": q, "n": n, "wo": wo, "ndo": np.einsum("pc,pc->p", n, wo),
+                "alb": (b.albedo / np.pi).astype(np.float32)[q],
+                "spec": (b.specular[q], b.exponent[q], b.blinn[q]) if b.has_specular else None,
+            }
+        lf = l.astype(np.float32)
+        ndl = c["n"] @ lf
+        e = e_q[c["q"]] * (ndl > 0)
+        out = c["alb"] * e[:, None]
+        if c["spec"] is not None:
+            ks, ex, bl = c["spec"]
+            lobe = lobe_from_cosines(ndl, c["ndo"], c["wo"] @ lf, ex, bl)
+            out += (ks * lobe * e_q[c["q"]])[:, None]
+        return out
+
+    def _conserve_factor(self, y: np.ndarray, lookup: str) -> np.ndarray:
+        """(C,) float32 factors ≤ 1 so a gather of radiance ``y`` (K,C) receives no more than was sent.
+
+        The flux the samples send into the geometry is Σ_q area_q · π (1 − esc_q) · Ȳ_q
+        (esc_q the escaping share of q's weights, Ȳ_q the mean of q's
+        radiance entries: exact for Lambert); the flux a gather receives is
+        Σ_pairs area_p · z_pair, with z the ``"primary"`` (interpolating) or
+        ``"secondary"`` (nearest) lookup of y — linear in y, so both sums
+        are one dot product per channel with vectors prepared once. In the
+        continuum the two are equal (reciprocity of the form factors); on a
+        discrete direction set and sample grid the receivers can see a
+        sharply lit region more often than it sends light (grazing light on
+        crests: +1–2 %). Per channel, the gather is scaled down to the sent
+        flux when it exceeds it, never up.
+        """
+        t = self.transport.table
+        c = self.__dict__.get("_conserve_data")
+        if c is None:
+            area = np.asarray(self.surface.area, dtype=np.float64).reshape(-1)
+            hitw = np.bincount(t.pair_texel, weights=t.pair_weights.astype(np.float64), minlength=t.n_texels)
+            count = np.bincount(t.target_texel, minlength=t.n_texels).astype(np.float64)
+            send = area * hitw / np.maximum(count, 1.0)  # per target entry: area·π(1−esc)/K_q of its texel
+            recv = area[t.pair_texel]
+            n = len(t.targets)
+            prim = np.bincount(t.taps.ravel(), weights=(t.tap_weights * recv[:, None]).ravel(), minlength=n)
+            sec = np.bincount(t.nearest, weights=t.pair_weights * recv, minlength=n)
+            c = self._conserve_data = {"send": send[t.target_texel].astype(np.float32),
+                                       "primary": prim.astype(np.float32), "secondary": sec.astype(np.float32)}
+        sent = (c["send"] @ y).astype(np.float64)  # (C,) float32 sums: ample for a scale-down test
+        got = (c[lookup] @ y).astype(np.float64)
+        return np.where(got > sent, sent / np.where(got > 0, got, 1.0), 1.0).astype(np.float32)
+
+    def _sample_scale(self, light) -> float:
+        """min(1, Σ_f A_f ⟨n_g, l⟩⁺ / Σ_q area_q ⟨n_q, l⟩⁺) of the transport's samples (1 for open sheets)."""
+        if not self._closed:
+            return 1.0
+        l = np.asarray(light, dtype=np.float64).reshape(3)
+        s = self.surface
+        area = np.where(s.valid, s.area, 0.0)
+        geo = float(0.5 * np.linalg.norm(np.cross(
+            self.mesh.vertices[self.mesh.faces[:, 1]] - self.mesh.vertices[self.mesh.faces[:, 0]],
+            self.mesh.vertices[self.mesh.faces[:, 2]] - self.mesh.vertices[self.mesh.faces[:, 0]]), axis=1)
+            @ np.clip(self.face_normals @ l, 0.0, None))
+        smooth = float(area @ np.clip(s.normals.astype(np.float64) @ l, 0.0, None))
+        return min(1.0, geo / smooth) if smooth > 0 else 1.0
 
     def _blocks(self) -> "_SampleBlocks":
         blocks = self.__dict__.get("_sample_blocks")
@@ -447,13 +585,15 @@ class MeshGonio(TileRays):
             prep["taps"] = (np.asarray(idx).reshape(len(r.face), -1), w)
         return prep
 
-    def _direct(self, r: ViewRays, prep: dict, light: np.ndarray, shadow: np.ndarray) -> np.ndarray:
+    def _direct(self, r: ViewRays, prep: dict, light: np.ndarray, shadow: np.ndarray,
+                scale: float = 1.0) -> np.ndarray:
         """(H,3) float32 direct radiance toward the viewer at the hits (irradiance 1)."""
         b = prep["brdf"]
         ndl = r.normal @ light
         # Lambert: the viewer sees the hit, so the outgoing side needs no test (see
-        # microbrdf.evaluate's check_outgoing); the light side is the cosine.
-        cos_l = np.clip(ndl, 0.0, None) * shadow
+        # microbrdf.evaluate's check_outgoing); the light side is the cosine, scaled
+        # where the smooth normals over-count the light's flux (module notes: energy).
+        cos_l = np.clip(ndl, 0.0, None) * (shadow * np.float32(scale))
         f = b.albedo / np.pi
         if b.has_specular:
             lobe = lobe_from_cosines(ndl, prep["ndv"], float(light @ r.view), b.exponent, b.blinn)
@@ -486,11 +626,12 @@ class MeshGonio(TileRays):
             ind = self.indirect(group, [r.view for r in rays]) if use_tr else None
             for i, l in enumerate(group):
                 shadows = self._shadow(rays, l)
+                scale = self.flux_scale(l)
                 out = []
                 for k, r in enumerate(rays):
                     shape = r.hit.shape + (3,)
                     d = np.zeros(shape, np.float32)
-                    dh = self._direct(r, prep[k], l, shadows[k])
+                    dh = self._direct(r, prep[k], l, shadows[k], scale)
                     d[r.hit] = dh
                     if ind is not None:
                         idx, w = prep[k]["taps"]
@@ -620,6 +761,18 @@ class _SampleBlocks:
         return out
 
 
+def _primary(table, y: np.ndarray) -> np.ndarray:
+    """:meth:`LookupTable.primary` (the same sums) for many channels: one gather per tap, no (M,k,C) temporary."""
+    taps, tw = table.taps, table.tap_weights
+    out = y[taps[:, 0]]
+    out *= tw[:, 0:1]
+    for j in range(1, taps.shape[1]):
+        g = y[taps[:, j]]
+        g *= tw[:, j:j + 1]
+        out += g
+    return out.astype(np.float32, copy=False)
+
+
 def _padded(order: np.ndarray, offsets: np.ndarray, counts: np.ndarray, width: int, pad: int) -> np.ndarray:
     """(n, width) int64 rows order[offsets[r] : offsets[r] + counts[r]], padded with ``pad``."""
     n = len(offsets)
@@ -630,6 +783,45 @@ def _padded(order: np.ndarray, offsets: np.ndarray, counts: np.ndarray, width: i
         col = np.arange(total) - np.repeat(np.cumsum(counts) - counts, counts)
         out[row, col] = order[offsets[row] + col]
     return out
+
+
+#: Barycentric quadrature of :func:`smooth_quadrature`: the centroids of the 16
+#: triangles of a 4×4 subdivision (equal weights).
+_QUAD_LEVEL = 4
+
+
+def _subdivision_centroids(n: int = _QUAD_LEVEL) -> np.ndarray:
+    """(n², 2) Embree barycentrics (u, v) of the centroids of an n-fold subdivided triangle."""
+    pts = []
+    for i in range(n):
+        for j in range(n - i):
+            pts.append(((i + 1 / 3) / n, (j + 1 / 3) / n))  # upright sub-triangle
+            if i + j < n - 1:
+                pts.append(((i + 2 / 3) / n, (j + 2 / 3) / n))  # inverted sub-triangle
+    return np.asarray(pts, dtype=np.float64)
+
+
+def smooth_quadrature(vertices, faces, vertex_normals, face_normals=None) -> np.ndarray:
+    """(F,P,3) float32 renormalized interpolated shading normals at P = 16 points of every triangle.
+
+    The centroids of a 4×4 subdivision (equal weights): the quadrature of
+    :meth:`TileRays.flux_scale`. Where the interpolation cancels (opposite
+    normals) the face normal is used.
+    """
+    v = np.asarray(vertices, dtype=np.float64)
+    f = np.asarray(faces, dtype=np.int64)
+    vn = np.asarray(vertex_normals, dtype=np.float64)
+    if face_normals is None:
+        fn = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])
+        fn /= np.maximum(np.linalg.norm(fn, axis=1, keepdims=True), 1e-300)
+    else:
+        fn = np.asarray(face_normals, dtype=np.float64)
+    q = _subdivision_centroids()
+    w = np.stack([1 - q[:, 0] - q[:, 1], q[:, 0], q[:, 1]], axis=1)  # (P,3)
+    n = np.einsum("pk,fkc->fpc", w, vn[f])  # (F,P,3)
+    ln = np.linalg.norm(n, axis=2, keepdims=True)
+    n = np.where(ln > 1e-12, n / np.maximum(ln, 1e-300), fn[:, None, :])
+    return n.astype(np.float32)
 
 
 def _material_list(brdf) -> list:

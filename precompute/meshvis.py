@@ -23,7 +23,11 @@ triangle and its barycentric (u, v) (Embree's convention), and the distance.
 :class:`~precompute.transport.LookupTable` of the Method of Dependent Tests
 with the surface's own lookups: bilinear taps on an atlas (k = 4),
 barycentric weights over the triangle's vertices for a vertex table (k = 3)
-for primary lookups, the texel / nearest vertex for secondary ones.
+for primary lookups, the texel / nearest vertex for secondary ones. A ray
+that meets the back of a triangle (⟨d_i, n_face⟩ > 0: a sample inside an
+overlapping ply or yarn, or behind an open sheet) gathers nothing — the
+stored radiance belongs to the side the normals point to — but keeps its
+weight: blocked and dark (:func:`back_face_hits`).
 """
 
 from __future__ import annotations
@@ -245,7 +249,11 @@ def surface_lookup(surface: Surface, vis: SurfaceVisibility, importance: Optiona
         w = w * np.asarray(importance, dtype=np.float64).reshape(n, t)
     total = w.sum(axis=0)
     w = np.where(total > 0, w * (np.pi / np.where(total > 0, total, 1.0)), 0.0)
-    active = vis.hit & (w > 0)
+    # A ray that meets the back of a triangle runs inside the geometry (a sample
+    # inside an overlapping ply or yarn, or behind an open sheet): it sees no
+    # radiance, which is kept for the side the normals point to. Such pairs keep
+    # their weight (blocked and dark) but gather nothing.
+    active = vis.hit & (w > 0) & ~back_face_hits(surface, vis)
     pairs = np.flatnonzero(active)
     fa = vis.face.reshape(-1)[pairs].astype(np.int64)
     ba = vis.barycentric.reshape(-1, 2)[pairs].astype(np.float64)
@@ -256,6 +264,19 @@ def surface_lookup(surface: Surface, vis: SurfaceVisibility, importance: Optiona
         active=active, taps=taps, tap_weights=tw, nearest=near, shape=tuple(surface.shape),
         fill=surface.source,
     )
+
+
+def back_face_hits(surface: Surface, vis: SurfaceVisibility) -> np.ndarray:
+    """(N,T) bool: the ray hit a triangle from behind (⟨d_i, n_face⟩ > 0, geometric normal)."""
+    m = surface.mesh
+    v = np.asarray(m.vertices, dtype=np.float64)
+    f = np.asarray(m.faces, dtype=np.int64)
+    fn = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])
+    out = np.zeros(vis.face.shape, bool)
+    di, si = np.nonzero(vis.face >= 0)
+    if len(di):
+        out[di, si] = np.einsum("pc,pc->p", vis.directions[di], fn[vis.face[di, si]]) > 0
+    return out
 
 
 def ray_traced_shadows(surface: Surface, light, *, scene: Optional[TileScene] = None,

@@ -433,7 +433,7 @@ def bake_preset(preset, out, *, force: bool = False, progress: Progress = None,
 MESH_PRODUCTS = ("brdf", "btf")
 
 #: Defaults of the mesh-only bake settings when a settings record lacks them.
-MESH_DEFAULTS = {"btf_views": 40, "btf_lights": 40, "btf_resolution": 64}
+MESH_DEFAULTS = {"btf_views": 40, "btf_lights": 40, "btf_resolution": 64, "shadow_regions": 32}
 
 
 @dataclass(frozen=True)
@@ -466,6 +466,10 @@ class MeshBakeJob:
         Rays per side of the ray grid of the BRDF table.
     source : dict
         Provenance of the inputs.
+    surface_products : bool
+        Also store the surface discretization, its visibility and the
+        shadow fractions (``surface``, ``visibility``, ``shadow_fractions``;
+        docs/bundle-format.md).
     """
 
     name: str
@@ -479,6 +483,7 @@ class MeshBakeJob:
     sphere: bool = False
     rays: int = 64
     source: dict = field(default_factory=dict)
+    surface_products: bool = True
 
 
 def _mesh_setting(s, key: str) -> int:
@@ -487,18 +492,23 @@ def _mesh_setting(s, key: str) -> int:
 
 def estimate_mesh_memory(n_samples: int, n_directions: int, products: Sequence[str], bounces: int, *,
                          brdf_views: int = 16, rays: int = 64, btf_views: int = 40, btf_lights: int = 40,
-                         btf_resolution: int = 64) -> int:
+                         btf_resolution: int = 64, surface_products: bool = False) -> int:
     """Rough peak bytes of a mesh bake.
 
     Per (direction, sample) pair: the surface visibility keeps 18 B, building
     the lookup table needs about 150 B transiently and keeps 45 B, the
     transport keeps 24 B per bounce (only when ``bounces`` > 0). Per primary
     ray of every view about 200 B (hits, normals, radiance); the BTF keeps
-    16 B per pixel and writing it needs 24 B more.
+    16 B per pixel and writing it needs 24 B more. Storing the surface
+    products writes 16 B per pair (and keeps the visibility with 0 bounces).
     """
     pairs = n_samples * n_directions if bounces > 0 else 0
     resident = 63 * pairs + 24 * bounces * pairs
     stages = [150 * pairs]
+    if surface_products:
+        # Surface visibility kept for the bundle (18 B) and its images (16 B) per pair.
+        resident += 18 * n_samples * n_directions if bounces == 0 else 0
+        stages.append(34 * n_samples * n_directions)
     if "brdf" in products:
         stages.append(200 * rays * rays * brdf_views)
     if "btf" in products:
@@ -509,8 +519,8 @@ def estimate_mesh_memory(n_samples: int, n_directions: int, products: Sequence[s
 
 
 def _mesh_samples(job: MeshBakeJob) -> int:
-    """Surface samples a job will have (before building the surface)."""
-    if int(job.settings.bounces) == 0:
+    """Surface samples a job will have (before building the surface; 0 when it builds none)."""
+    if int(job.settings.bounces) == 0 and not job.surface_products:
         return 0
     if job.discretization == "atlas":
         return int(job.resolution) ** 2
@@ -529,6 +539,7 @@ def check_mesh_memory(job: MeshBakeJob, max_memory: Optional[float] = None) -> i
     t = _mesh_samples(job)
     est = estimate_mesh_memory(
         t, int(s.directions), job.products, int(s.bounces), brdf_views=int(s.brdf_views), rays=int(job.rays),
+        surface_products=bool(job.surface_products),
         btf_views=_mesh_setting(s, "btf_views"), btf_lights=_mesh_setting(s, "btf_lights"),
         btf_resolution=_mesh_setting(s, "btf_resolution"),
     )
@@ -601,6 +612,21 @@ def run_mesh_job(job: MeshBakeJob, out, *, force: bool = False, progress: Progre
     g = meshgonio.MeshGonio(mesh, list(job.materials), surface=surface, bounces=bounces, directions=dset,
                             threads=threads, progress=stage("setup"))
     timings["setup"] = time.perf_counter() - t0
+    svis = fractions = None
+    if job.surface_products:
+        from . import meshvis, regions
+
+        t0 = time.perf_counter()
+        if surface is None:
+            surface = meshgonio.build_surface(mesh, job.discretization, resolution=int(job.resolution),
+                                              max_edge=job.max_edge)
+        svis = getattr(g, "visibility", None) if g.surface is surface else None
+        if svis is None:
+            svis = meshvis.surface_visibility(surface, dset, threads=threads, scene=g.scene)
+        fractions = regions.ShadowFractions.fit(svis, int(_mesh_setting(s, "shadow_regions")))
+        timings["shadow_fractions"] = time.perf_counter() - t0
+        stats["blocked_fraction_mean"] = float(svis.blocked_fraction()[surface.valid].mean())
+        stats["capped_rays"] = int(svis.capped)
     if surface is not None:
         stats["surface_samples"] = int(np.count_nonzero(surface.valid))
     seed = int(getattr(s, "seed", 0))
@@ -635,6 +661,8 @@ def run_mesh_job(job: MeshBakeJob, out, *, force: bool = False, progress: Progre
             }
         if btf is not None:
             products["btf"] = btfmod.write(w, btf)
+        if svis is not None:
+            products.update(_write_surface_products(w, surface, svis, fractions))
         timings["write"] = time.perf_counter() - t0
         shape = list(surface.shape) if surface is not None else [0, 0]
         if len(shape) == 1:
@@ -667,6 +695,94 @@ def run_mesh_job(job: MeshBakeJob, out, *, force: bool = False, progress: Progre
     except CancelledError:
         pass  # the bundle is complete; a cancel now is too late to undo it
     return path
+
+
+def _per_sample_image(surface, values: np.ndarray) -> np.ndarray:
+    """(T,C) per-sample values as an image: the atlas itself (rows, cols, C) or a table image."""
+    from .bundle import to_table_image
+
+    v = np.asarray(values).reshape(surface.n_samples, -1)
+    if surface.kind == "atlas":
+        return v.reshape(tuple(surface.shape) + (v.shape[1],))
+    return to_table_image(v)
+
+
+def _write_surface_products(w, surface, vis, fractions) -> dict:
+    """Write the surface, its visibility and the shadow fractions of a mesh bake; return the manifest entries.
+
+    Layouts (docs/bundle-format.md): an atlas is stored as images of the
+    atlas; a vertex table of T entries as "table images" of
+    ``bundle.table_width(T)`` columns, entry e at row e // W, column e % W.
+    """
+    from .bundle import to_atlas
+
+    t = surface.n_samples
+    kind = surface.kind
+    shape = [int(x) for x in surface.shape]
+    flag = np.where(surface.valid, 1.0, np.where(surface.gutter, 2.0, 0.0)).astype(np.float32)
+    pos = np.concatenate([surface.positions.astype(np.float32), flag[:, None]], axis=1)
+    mat = np.stack([surface.material.astype(np.float32), surface.area.astype(np.float32)], axis=1)
+    out = {"surface": {
+        "kind": kind, "shape": shape, "samples": int(np.count_nonzero(surface.valid)),
+        "files": {
+            "position": w.image("surface_position.exr", _per_sample_image(surface, pos), dtype="float",
+                                channels=["R", "G", "B", "A"]),
+            "normal": w.image("surface_normal.exr", _per_sample_image(surface, surface.normals), dtype="half",
+                              channels=["R", "G", "B"]),
+            "material": w.image("surface_material.exr", _per_sample_image(surface, mat), dtype="float",
+                                channels=["R", "G"]),
+        },
+        "channels": {"position": "x, y, z, sample flag (1 sample, 2 gutter, 0 empty)", "normal": "x, y, z",
+                     "material": "material id, area"},
+        "layout": ({"atlas": shape} if kind == "atlas" else
+                   {"table_width": int(to_table_width(t)), "entries": int(t)}),
+    }}
+    n = len(vis.directions)
+    hit = vis.face >= 0
+    flag = np.where(hit, 1.0, np.where(vis.traced, 0.0, -1.0)).astype(np.float32)  # (N,T)
+    di, si = np.nonzero(hit)
+    face = vis.face[di, si].astype(np.int64)
+    bary = vis.barycentric[di, si].astype(np.float64)
+    if kind == "atlas":
+        stack = np.zeros((n, t, 4), np.float32)
+        stack[di, si, :2] = surface._uv(face, bary)
+        stack[..., 2] = vis.distance
+        stack[..., 3] = flag
+        img = to_atlas(stack.reshape((n,) + tuple(shape) + (4,)))
+        channels = ["R", "G", "B", "A"]
+        layout = {"tiles": n, "tile_size": shape, "columns": int(np.ceil(np.sqrt(n)))}
+        meaning = "hit atlas u, hit atlas v, distance, flag (1 hit, 0 escaped, -1 not traced)"
+    else:
+        img = np.zeros((n, t, 3), np.float32)
+        img[di, si, 0] = surface.nearest(face, bary)  # exact in float32 below 2^24 entries
+        img[..., 1] = vis.distance
+        img[..., 2] = flag
+        channels = ["R", "G", "B"]
+        layout = {"rows": "directions", "columns": "table entries"}
+        meaning = "hit table entry (nearest vertex), distance, flag (1 hit, 0 escaped, -1 not traced)"
+    out["visibility"] = {
+        "kind": kind, "shape": shape, "file": w.image("visibility.exr", img, dtype="float", channels=channels),
+        "layout": layout, "channels": meaning, "capped": int(vis.capped),
+        "max_reentries": 50,
+    }
+    packed = fractions.pack(np.float16)  # (ceil(K/4), *shape, 4)
+    files = []
+    for j in range(packed.shape[0]):
+        img = packed[j] if kind == "atlas" else _per_sample_image(surface, packed[j].reshape(t, 4))
+        files.append(w.image(f"shadow_fractions_{j}.exr", img, dtype="half", channels=["R", "G", "B", "A"]))
+    out["shadow_fractions"] = {
+        "kind": kind, "shape": shape, "files": files, "centres": fractions.centres.tolist(),
+        "exponent": float(fractions.exponent), "regions": int(fractions.n_regions),
+        "packing": "region 4j + c is channel c of files[j]",
+    }
+    return out
+
+
+def to_table_width(count: int) -> int:
+    """Columns of a vertex-table image (:func:`precompute.bundle.table_width`)."""
+    from .bundle import table_width
+
+    return table_width(count)
 
 
 def mesh_job_from_preset(preset, products: Sequence[str] = MESH_PRODUCTS) -> MeshBakeJob:

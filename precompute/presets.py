@@ -50,6 +50,7 @@ __all__ = [
     "BakeSettings",
     "HeightfieldSpec",
     "MeshSettings",
+    "TileFileSpec",
     "KINDS",
     "Preset",
     "load",
@@ -69,8 +70,9 @@ RESOLUTION_MIN, RESOLUTION_MAX = 4, 4096
 _ENERGY_SLACK = 1e-9  # albedo + specular may exceed 1 by rounding only
 
 #: The geometry tables, one of which a preset names (its kind).
-KINDS = ("heightfield", "weave", "knit")
-_TOP_KEYS = ("schema", "name", "description", "heightfield", "weave", "knit", "yarn", "mesh", "materials", "bake")
+KINDS = ("heightfield", "weave", "knit", "tile")
+_TOP_KEYS = ("schema", "name", "description", "heightfield", "weave", "knit", "tile", "yarn", "mesh", "materials",
+             "bake")
 _HEIGHTFIELD_KEYS = ("generator", "resolution", "extent", "periodic")
 _RESOLUTION_RULE = Rule("integer2", lo=RESOLUTION_MIN, hi=RESOLUTION_MAX)
 _EXTENT_RULE = Rule("number2", lo=0.0, lo_open=True)
@@ -146,6 +148,9 @@ class BakeSettings(Record):
         (hemisphere sets) and pixels per image side, >= 1. Left out of
         :meth:`to_dict` at their defaults, so heightfield presets keep
         their digests.
+    shadow_regions : int
+        Shadow-fraction regions K of a mesh preset's bundle (thesis 7.2),
+        >= 1; left out of :meth:`to_dict` at its default like the BTF sizes.
     """
 
     _label = "bake settings"
@@ -164,9 +169,10 @@ class BakeSettings(Record):
     btf_views: int = param(40, kind="integer", lo=1, doc="BTF view directions (mesh presets)")
     btf_lights: int = param(40, kind="integer", lo=1, doc="BTF light directions (mesh presets)")
     btf_resolution: int = param(64, kind="integer", lo=1, doc="BTF pixels per image side (mesh presets)")
+    shadow_regions: int = param(32, kind="integer", lo=1, doc="shadow-fraction regions K (mesh presets)")
 
     #: Settings only mesh bakes use; :meth:`to_dict` leaves them out at their defaults.
-    MESH_ONLY = {"btf_views": 40, "btf_lights": 40, "btf_resolution": 64}
+    MESH_ONLY = {"btf_views": 40, "btf_lights": 40, "btf_resolution": 64, "shadow_regions": 32}
 
     def to_dict(self) -> dict:
         """Field values as plain TOML/JSON types, mesh-only settings left out at their defaults."""
@@ -294,6 +300,52 @@ class MeshSettings(Record):
 
 
 @dataclass(frozen=True)
+class TileFileSpec:
+    """The ``[tile]`` table: a periodic mesh tile from a file (PLY or OBJ, :mod:`precompute.meshio`).
+
+    Attributes
+    ----------
+    file : str
+        Absolute path of the mesh file (relative paths in the TOML are
+        resolved against the preset's folder).
+    period : tuple of float or None
+        ``(px, py)``; None takes the period recorded in the file.
+
+    The faces' material ids index ``[[materials]]``.
+    """
+
+    file: str
+    period: Optional[tuple] = None
+
+    def mesh(self, name: str, material_names=()) -> MeshTile:
+        """Read the mesh; its materials named after ``[[materials]]`` (the file's names otherwise).
+
+        Raises
+        ------
+        InputError
+            The file cannot be read, has no period, or uses more material
+            ids than ``material_names`` holds.
+        """
+        from .meshio import read_mesh
+
+        mesh = read_mesh(self.file, period=self.period)
+        if mesh.period is None:
+            raise InputError(f"tile {self.file}: no period recorded in the file; give [tile] period = [px, py]")
+        if material_names:
+            if mesh.material_count > len(material_names) and len(mesh.face_material):
+                raise InputError(f"tile {self.file}: faces use material ids 0..{int(mesh.face_material.max())}, "
+                                 f"but the preset defines {len(material_names)} [[materials]]")
+            mesh = _dc_replace(mesh, material_names=tuple(material_names), name=name)
+        return mesh
+
+    def to_dict(self) -> dict:
+        out = {"file": self.file}
+        if self.period is not None:
+            out["period"] = list(self.period)
+        return out
+
+
+@dataclass(frozen=True)
 class Preset:
     """A validated preset (schema version 1).
 
@@ -321,8 +373,11 @@ class Preset:
     mesh_settings : MeshSettings or None
         The ``[mesh]`` table of a weave or knit preset (defaults when
         absent); None for heightfield presets.
+    tile : TileFileSpec or None
+        The mesh file of a ``[tile]`` preset (any periodic mesh, e.g. one
+        modelled and edited in Blender).
 
-    Exactly one of ``heightfield``, ``weave``, ``knit`` is set.
+    Exactly one of ``heightfield``, ``weave``, ``knit``, ``tile`` is set.
     """
 
     schema: int
@@ -335,14 +390,18 @@ class Preset:
     knit: Optional[KnitSpec] = None
     yarn: Optional[YarnSpec] = None
     mesh_settings: Optional[MeshSettings] = None
+    tile_file: Optional[TileFileSpec] = None
 
     def __post_init__(self):
         object.__setattr__(self, "materials", tuple(self.materials))
-        given = [k for k in KINDS if getattr(self, k) is not None]
+        given = [k for k in KINDS if self._table(k) is not None]
         if len(given) != 1:
-            raise InputError(f"preset {self.name!r}: needs exactly one of heightfield, weave, knit; got "
+            raise InputError(f"preset {self.name!r}: needs exactly one of heightfield, weave, knit, tile; got "
                              f"{', '.join(given) or 'none'}")
-        if given[0] != "heightfield":
+        if given[0] == "tile":
+            if self.yarn is not None or self.mesh_settings is not None:
+                raise InputError(f"preset {self.name!r}: yarn and mesh settings are for weave and knit presets")
+        elif given[0] != "heightfield":
             if self.yarn is None:
                 object.__setattr__(self, "yarn", YarnSpec())
             if self.mesh_settings is None:
@@ -350,10 +409,13 @@ class Preset:
         elif self.yarn is not None or self.mesh_settings is not None:
             raise InputError(f"preset {self.name!r}: yarn and mesh settings are for weave and knit presets")
 
+    def _table(self, kind: str):
+        return self.tile_file if kind == "tile" else getattr(self, kind)
+
     @property
     def kind(self) -> str:
-        """``"heightfield"``, ``"weave"`` or ``"knit"``: which geometry table the preset has."""
-        return next(k for k in KINDS if getattr(self, k) is not None)
+        """``"heightfield"``, ``"weave"``, ``"knit"`` or ``"tile"``: which geometry table the preset has."""
+        return next(k for k in KINDS if self._table(k) is not None)
 
     @property
     def material_names(self) -> tuple:
@@ -412,6 +474,8 @@ class Preset:
         """
         if self.heightfield is not None:
             return heightfield_mesh_tile(self.tile(), self.material_names)
+        if self.tile_file is not None:
+            return self.tile_file.mesh(self.name, self.material_names)
         if cloth is None:
             cloth = self.cloth()
         return self.mesh_settings.mesh(cloth)
@@ -425,6 +489,8 @@ class Preset:
         out = {"schema": self.schema, "name": self.name, "description": self.description}
         if self.heightfield is not None:
             out["heightfield"] = self.heightfield.to_dict()
+        elif self.tile_file is not None:
+            out["tile"] = self.tile_file.to_dict()
         else:
             out[self.kind] = getattr(self, self.kind).to_dict()
             out["yarn"] = {k: v for k, v in self.yarn.to_dict().items() if v is not None}
@@ -445,6 +511,8 @@ class Preset:
         if self.heightfield is not None and self.heightfield.generator == "image":
             table = data["heightfield"]["image"]
             table["file_sha256"] = _file_sha256(table.pop("file"))
+        if self.tile_file is not None:
+            data["tile"]["file_sha256"] = _file_sha256(data["tile"].pop("file"))
         text = json.dumps(data, sort_keys=True, separators=(",", ":"), ensure_ascii=True, allow_nan=False)
         return hashlib.sha256(text.encode("utf-8")).hexdigest()
 
@@ -595,12 +663,13 @@ def from_dict(data, path: str = "<preset>", *, base_dir=None) -> Preset:
         weave, used = _weave(data["weave"], problems)
     if "knit" in kinds:
         knit, used = _knit(data["knit"], problems)
+    tile_file = _tile_file(data["tile"], problems, Path(base_dir)) if "tile" in kinds else None
     for key, cls in (("yarn", YarnSpec), ("mesh", MeshSettings)):
         if key not in data:
             continue
-        if kind == "heightfield" or kind is None:
+        if kind in ("heightfield", "tile") or kind is None:
             problems.append(f"{key}: a [{key}] table belongs to [weave] and [knit] presets"
-                            + (", not to [heightfield] ones" if kind == "heightfield" else ""))
+                            + (f", not to [{kind}] ones" if kind is not None else ""))
         elif not isinstance(data[key], Mapping):
             problems.append(f"{key}: expected a table, got {describe(data[key])}")
         else:
@@ -641,7 +710,39 @@ def from_dict(data, path: str = "<preset>", *, base_dir=None) -> Preset:
     if problems:
         raise PresetError(path, problems)
     bake = BakeSettings(**bake_values)
-    return Preset(schema, name, description, heightfield, tuple(materials), bake, weave, knit, yarn, mesh)
+    return Preset(schema, name, description, heightfield, tuple(materials), bake, weave, knit, yarn, mesh, tile_file)
+
+
+_TILE_KEYS = ("file", "period")
+
+
+def _tile_file(table: Mapping, problems: list, base_dir: Path) -> Optional[TileFileSpec]:
+    """The ``[tile]`` table (a mesh file and an optional period), or None when it has problems."""
+    start = len(problems)
+    for key in table:
+        if key not in _TILE_KEYS:
+            problems.append(f"tile.{key}: unknown key{did_you_mean(key, _TILE_KEYS)}")
+    file = None
+    if "file" not in table:
+        problems.append("tile.file: missing required key")
+    else:
+        value, ps = coerce(Rule("path"), table["file"])
+        problems += [f"tile.file: {msg}" for _, msg in ps]
+        if not ps:
+            path = Path(value)
+            path = path if path.is_absolute() else (base_dir / path)
+            if path.suffix.lower() not in (".ply", ".obj"):
+                problems.append(f"tile.file: expected a .ply or .obj mesh, got {path.name!r}")
+            elif not path.is_file():
+                problems.append(f"tile.file: {path} does not exist")
+            file = str(path.absolute())
+    period = None
+    if "period" in table:
+        period, ps = coerce(Rule("number2", lo=0, lo_open=True), table["period"])
+        problems += [f"tile.period{sub}: {msg}" for sub, msg in ps]
+    if len(problems) > start:
+        return None
+    return TileFileSpec(file, None if period is None else tuple(float(v) for v in period))
 
 
 def _weave(table: Mapping, problems: list):

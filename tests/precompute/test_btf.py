@@ -126,5 +126,7 @@ def test_bundle_round_trip(tmp_path):
                               discretization="vertices")
     assert np.allclose(b.btf.images, ref.images, rtol=2e-3, atol=1e-4)
     assert b.products["btf"]["layout"]["tiles"] == 15
-    with pytest.raises(BundleError, match="no 'visibility'"):
-        b.visibility
+    # Bakes also store the surface samples' visibility (test_mesh_bundle.py), never a heightfield's.
+    assert b.visibility.kind == "vertices" and b.visibility.hit.shape == (32, b.surface.n_samples)
+    with pytest.raises(BundleError, match="no 'height'"):
+        b.height

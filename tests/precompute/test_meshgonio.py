@@ -89,24 +89,55 @@ def test_plane_bsdf_is_opaque_and_dark_from_the_other_side():
 
 
 def test_albedo_one_reflects_at_most_what_arrives():
-    """Closed sheet, no transmission: ∫ f cos θ_v dω_v ≤ 1 for every light.
+    """Closed sheet, no transmission: ∫ f cos θ_v dω_v ≤ 1 for every light, within Monte Carlo error.
 
-    Without scattering the simulation is exact up to Monte Carlo error; the
-    dependent-test transport adds back the light that hit the surface twice
-    to within its discretization error (about 2 % on this tile).
+    The ray-grid estimate is repeated with three jitter seeds; its error is
+    the standard error of their mean (σ/√3). Before the flux scale of the
+    smooth normals and the conserving gathers (TileRays.flux_scale,
+    MeshGonio._sample_scale, MeshGonio._conserve_factor) this tile reflected up
+    to 1.025 with three bounces.
     """
     dset = directions.hemisphere(200)
     views = dset.vectors
     w = dset.fan_areas()  # solid angle per view direction
     lights = directions.hemisphere(5).vectors
-    t = meshgonio.mesh_brdf(sheet(12), WHITE, lights, views, bounces=3, res=24, directions=64)
-    refl = (t.values[..., 0] * views[None, :, 2] * w[None]).sum(axis=1)
-    refl_direct = (t.direct[..., 0] * views[None, :, 2] * w[None]).sum(axis=1)
-    assert np.all(refl_direct <= 1.0 + 0.005), refl_direct
-    assert np.all(refl_direct < 0.9)  # the bumps shadow and mask
-    assert np.all(refl <= 1.0 + 0.03), refl
-    assert np.all(refl > refl_direct + 0.05)
-    assert np.all(t.transparency == 0)
+    g = meshgonio.MeshGonio(sheet(12), WHITE, bounces=3, directions=64)
+    runs = [meshgonio.mesh_brdf(None, None, lights, views, res=24, seed=k, gonio=g) for k in range(3)]
+    refl = np.array([(t.values[..., 0] * views[None, :, 2] * w[None]).sum(axis=1) for t in runs])
+    refl_direct = np.array([(t.direct[..., 0] * views[None, :, 2] * w[None]).sum(axis=1) for t in runs])
+    mean = refl.mean(axis=0)
+    err = refl.std(axis=0, ddof=1) / np.sqrt(len(runs))
+    assert np.all(mean <= 1.0 + 3 * err), (mean, err)
+    # The test can tell a 1 % gain (the grazing light, l_z = 0.1, divides its noise by l_z: 2 %).
+    assert np.all(3 * err[lights[:, 2] > 0.2] < 0.01) and np.all(3 * err < 0.02), err
+    assert np.all(refl_direct.mean(axis=0) < 0.9)  # the bumps shadow and mask
+    assert np.all(mean > refl_direct.mean(axis=0) + 0.05)
+    assert all(np.all(t.transparency == 0) for t in runs)
+
+
+def test_flux_scale_removes_the_gain_of_smooth_normals():
+    """The smooth normals of a coarse bumpy sheet over-count a light's flux; the scale is its inverse."""
+    from precompute.surface import prepare_mesh
+
+    mesh, _ = prepare_mesh(sheet(12))  # area-weighted vertex normals computed by prepare_mesh
+    g = meshgonio.TileRays(mesh)
+    v, f = mesh.vertices, mesh.faces
+    fn2 = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])  # 2·area·n_g
+    # Independent reference: a fine Monte Carlo integral of ⟨n_s, l⟩⁺ over every triangle.
+    rng = np.random.default_rng(2)
+    r = rng.random((4000, 2))
+    r = np.where(r.sum(1, keepdims=True) > 1, 1 - r, r)  # uniform barycentrics
+    w = np.stack([1 - r[:, 0] - r[:, 1], r[:, 0], r[:, 1]], 1)
+    ns = np.einsum("pk,fkc->fpc", w, mesh.normals.astype(np.float64)[f])
+    ns /= np.linalg.norm(ns, axis=2, keepdims=True)
+    area = 0.5 * np.linalg.norm(fn2, axis=1)
+    for l in directions.hemisphere(6).vectors:
+        geo = 0.5 * np.clip(fn2 @ l, 0, None).sum()
+        assert np.isclose(0.5 * (fn2 @ l).sum(), l[2], atol=1e-9) and geo >= l[2] - 1e-9  # signed: l_z
+        smooth = area @ np.clip(ns @ l, 0, None).mean(axis=1)
+        assert np.isclose(g.flux_scale(l), min(1.0, geo / smooth), atol=2e-3)
+    assert g.flux_scale([0, 0, 1.0]) < 0.985  # the gain this corrects (2–3 % on this tile)
+    assert meshgonio.TileRays(plane()).flux_scale([0.3, 0.2, 0.9]) == 1.0
 
 
 def test_reciprocity_within_monte_carlo_error():
@@ -179,3 +210,25 @@ def test_user_errors_are_input_errors():
         meshgonio.mesh_brdf(tile, GREY, bounces=0)
     with pytest.raises(InputError, match="horizontal"):
         meshgonio.mesh_brdf(plane(), GREY, [[0, 0, 1.0]], [[1.0, 0, 0]], bounces=0)
+
+
+def test_batched_shortcuts_match_the_transport():
+    """The engine's per-light and multi-channel shortcuts give the sums of precompute.transport."""
+    g = meshgonio.MeshGonio(sheet(8, normals=True), [((0.6, 0.5, 0.4), 0.2, 12.0, "phong")], bounces=2,
+                            directions=32, discretization="vertices")
+    tr = g.transport
+    rng = np.random.default_rng(0)
+    for l in directions.hemisphere(4).vectors:
+        e_q = rng.random(tr.table.n_texels).astype(np.float32)
+        ref = tr.reflect_light(l) * e_q[tr.table.target_texel][:, None]
+        assert np.allclose(g._reflect_light(l, e_q), ref, rtol=1e-5, atol=1e-7)
+    y = rng.random((len(tr.table.targets), 6)).astype(np.float32)
+    assert np.allclose(meshgonio._primary(tr.table, y), tr.table.primary(y), rtol=1e-6)
+    # The conservation factors' received flux is the explicit sum over the gathered pairs.
+    g._conserve_factor(y, "primary")
+    c = g._conserve_data
+    recv = g.surface.area[tr.table.pair_texel]
+    assert np.allclose(c["primary"] @ y, recv @ tr.table.primary(y), rtol=1e-4)
+    assert np.allclose(c["secondary"] @ y, recv @ tr.table.secondary(y), rtol=1e-4)
+    f = g._conserve_factor(y, "primary")
+    assert f.shape == (6,) and np.all((f > 0) & (f <= 1))

@@ -150,3 +150,41 @@ def test_a_woven_tube_mesh_end_to_end():
     b = np.average(fv, weights=sv.area)
     # Coarse tubes (8 sides): vertices sit on the facets' corners, texels on the facets.
     assert 0.2 < b < 0.9 and abs(a - b) < 0.06
+
+
+def test_rays_that_meet_the_back_of_a_triangle_gather_nothing():
+    """A plane running through a closed box: its samples inside the box see the box's walls from
+    behind (the inside of a solid, dark); they keep their weight but are not active pairs."""
+    plane = hf_tile(np.zeros((8, 8)))
+    # A closed box 0.4 wide around the tile centre, z in [-0.2, 0.2], outward normals.
+    lo, hi = np.array([0.3, 0.3, -0.2]), np.array([0.7, 0.7, 0.2])
+    corners = np.array([[(hi if (k >> a) & 1 else lo)[a] for a in range(3)] for k in range(8)])
+    quads = [(0, 2, 6, 4), (1, 5, 7, 3), (0, 4, 5, 1), (2, 3, 7, 6), (0, 1, 3, 2), (4, 6, 7, 5)]
+    box_f = [t for a, b, c, d in quads for t in ((a, c, b), (a, d, c))]
+    v = np.concatenate([plane.vertices, corners])
+    f = np.concatenate([plane.faces, np.asarray(box_f) + len(plane.vertices)])
+    m = MeshTile(v, f, (1.0, 1.0))
+    # The box faces point outward (the centre lies behind every one of them).
+    fn = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])
+    cen = v[f].mean(axis=1)
+    assert np.all(np.einsum("fc,fc->f", fn[-12:], cen[-12:] - 0.5 * (lo + hi)) > 0)
+    s = surface.atlas_surface(m, 64, uv="xatlas")
+    d = directions.sphere(64)
+    vis = meshvis.surface_visibility(s, d)
+    back = meshvis.back_face_hits(s, vis)
+    table = meshvis.surface_lookup(s, vis)
+    active = np.zeros(vis.face.shape, bool)
+    active.flat[table.pairs] = True
+    on_plane = s.valid & (np.abs(s.positions[:, 2]) < 1e-9) & (s.normals[:, 2] > 0.99)
+    inside = on_plane & np.all((s.positions[:, :2] > lo[:2] + 0.02) & (s.positions[:, :2] < hi[:2] - 0.02), axis=1)
+    outside = on_plane & np.any((s.positions[:, :2] < lo[:2] - 0.05) | (s.positions[:, :2] > hi[:2] + 0.05), axis=1)
+    assert inside.sum() > 20 and outside.sum() > 100
+    # Inside: every traced ray hits the box from behind, nothing is gathered, the weights stay (dark).
+    assert np.all(vis.hit[:, inside] == vis.traced[:, inside])
+    assert np.all(back[:, inside] == vis.hit[:, inside])
+    assert not active[:, inside].any()
+    assert np.allclose(table.weights[:, inside].sum(axis=0), np.pi, rtol=1e-5)
+    # Outside: rays that meet the box see its walls from the front and gather.
+    hits_out = vis.hit[:, outside]
+    assert hits_out.any() and not back[:, outside].any()
+    assert np.array_equal(active[:, outside], hits_out)
