@@ -44,10 +44,11 @@ from .texels import bilinear_taps, nearest_texel
 #: detecting degenerate triangles.
 DEFAULT_TOL = 1e-6
 
-#: A periodic mesh may extend beyond its period by at most this many
-#: periods in x and y in total (overhanging geometry of a tube continuing
-#: into the next period is fine; a mesh of many repeats is not one tile).
-MAX_EXTENT_PERIODS = 2.0
+#: A periodic mesh may span at most this many periods in x and y
+#: (overhanging geometry continuing into the neighbours is fine — a single
+#: knit course's loops reach about 2.1 course spacings; a mesh of three or
+#: more repeats is not one tile).
+MAX_EXTENT_PERIODS = 2.5
 
 KINDS = ("atlas", "vertices")
 UV_MODES = ("auto", "mesh", "xatlas")
