@@ -255,7 +255,8 @@ def obj_bytes(mesh: MeshTile) -> tuple:
         ``{"period": [px, py] or null, "materials": [names...]}``.
     """
     names = _material_names(mesh)
-    out = ["# made by loomlight", f"o {re.sub(r'\\s', '_', mesh.name) or 'tile'}"]
+    obj_name = re.sub(r"\s", "_", mesh.name) or "tile"
+    out = ["# made by loomlight", f"o {obj_name}"]
     v = mesh.vertices
     out += [f"v {x:.17g} {y:.17g} {z:.17g}" for x, y, z in v.tolist()]
     has_n, has_uv = mesh.normals is not None, mesh.uv is not None
