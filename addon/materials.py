@@ -75,23 +75,32 @@ def build_heightfield_material(b, scene, *, name=None, interpolation='Linear', k
     images = bundles.heightfield_images(b)
     group = nodes_heightfield.build(b, images, interpolation=interpolation)
     far_group = lod.build(b) if opts["use_lod"] else None
-    name = name or material_name(b.name)
+    return _material(name or material_name(b.name), 'HEIGHTFIELD', nodes_heightfield.BUILDER, b, scene,
+                     key_light, lambda mat: _fill(mat, group, far_group, scene, key_light, opts))
+
+
+def _material(name, kind, builder, b, scene, key_light, fill):
+    """Get or create the material ``name``, ``fill(mat)`` its tree and tag it with ``kind``.
+
+    A material created here is removed again when ``fill`` fails, so a
+    failed build leaves no half-made material behind.
+    """
     mat = bpy.data.materials.get(name)
     created = mat is None
     if created:
         mat = bpy.data.materials.new(name)
     try:
-        _fill(mat, group, far_group, scene, key_light, opts)
+        fill(mat)
     except BaseException:
         if created:
             bpy.data.materials.remove(mat)
         raise
     s = mat.loomlight
-    s.kind = 'HEIGHTFIELD'
+    s.kind = kind
     s.bundle_path = bundles.stored(b.path)
     s.light_mode = 'PER_LIGHT' if nodes_common.has_light_nodes() else 'KEY_LIGHT'
     s.key_light = key_light.name if key_light is not None else ""
-    mat[nodes_common.BUILDER_KEY] = nodes_heightfield.BUILDER
+    mat[nodes_common.BUILDER_KEY] = builder
     return mat
 
 
@@ -124,25 +133,12 @@ def build_btf_material(b, scene, *, name=None, interpolation='Linear', key_light
         if image.users == 0:
             bpy.data.images.remove(image)
         raise
-    name = name or material_name(b.name, 'BTF')
-    mat = bpy.data.materials.get(name)
-    created = mat is None
-    if created:
-        mat = bpy.data.materials.new(name)
-    try:
+
+    def fill(mat):
         _fill(mat, group, None, scene, key_light, opts)
         nodes_btf.configure_material(mat)
-    except BaseException:
-        if created:
-            bpy.data.materials.remove(mat)
-        raise
-    s = mat.loomlight
-    s.kind = 'BTF'
-    s.bundle_path = bundles.stored(b.path)
-    s.light_mode = 'PER_LIGHT' if nodes_common.has_light_nodes() else 'KEY_LIGHT'
-    s.key_light = key_light.name if key_light is not None else ""
-    mat[nodes_common.BUILDER_KEY] = nodes_btf.BUILDER
-    return mat
+
+    return _material(name or material_name(b.name, 'BTF'), 'BTF', nodes_btf.BUILDER, b, scene, key_light, fill)
 
 
 def build_brdf_material(b, scene, *, name=None, key_light=None):
@@ -150,24 +146,9 @@ def build_brdf_material(b, scene, *, name=None, key_light=None):
     b.brdf  # noqa: B018 - checks the product before anything changes
     key_light = key_light if key_light is not None else default_key_light(scene)
     group = lod.build(b)
-    name = name or material_name(b.name, 'BRDF')
-    mat = bpy.data.materials.get(name)
-    created = mat is None
-    if created:
-        mat = bpy.data.materials.new(name)
-    try:
-        _fill(mat, group, None, scene, key_light, dict(_settings(scene), use_lod=False))
-    except BaseException:
-        if created:
-            bpy.data.materials.remove(mat)
-        raise
-    s = mat.loomlight
-    s.kind = 'BRDF'
-    s.bundle_path = bundles.stored(b.path)
-    s.light_mode = 'PER_LIGHT' if nodes_common.has_light_nodes() else 'KEY_LIGHT'
-    s.key_light = key_light.name if key_light is not None else ""
-    mat[nodes_common.BUILDER_KEY] = lod.BUILDER
-    return mat
+    opts = dict(_settings(scene), use_lod=False)
+    return _material(name or material_name(b.name, 'BRDF'), 'BRDF', lod.BUILDER, b, scene, key_light,
+                     lambda mat: _fill(mat, group, None, scene, key_light, opts))
 
 
 def _fill(mat, group, far_group, scene, key_light, opts) -> None:
