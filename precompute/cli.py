@@ -180,12 +180,23 @@ def _image_job(args, products, materials, settings_overrides):
 def _summary_line(b) -> str:
     path = b.path
     s = b.summary()
-    parts = [f"wrote {path}", f"{s['tile']['resolution'][0]}×{s['tile']['resolution'][1]} texels",
-             f"{s['directions'].get('count')} directions", f"{s['bytes'] / 2**20:.1f} MiB"]
+    parts = [f"wrote {path}", _tile_words(s), f"{s['directions'].get('count')} directions",
+             f"{s['bytes'] / 2**20:.1f} MiB"]
     agree = b.products.get("shadow_ellipses", {}).get("agreement")
     if agree:
         parts.append(f"ellipse vs interpolated shadows disagree on {agree['disagreement'] * 100:.1f}% of tests")
     return "; ".join(parts)
+
+
+def _tile_words(s: dict) -> str:
+    """``"128×128 texels"``, or for a mesh bundle its discretization (``"vertex table of N entries"``)."""
+    t = s["tile"]
+    rows, cols = t["resolution"][0], t["resolution"][-1]
+    if s.get("kind") == "mesh" and t.get("discretization") == "vertices":
+        return f"{t.get('faces', '?')} triangles, vertex table of {rows * cols} entries"
+    if s.get("kind") == "mesh":
+        return f"{t.get('faces', '?')} triangles, {rows}×{cols} atlas texels"
+    return f"{rows}×{cols} texels"
 
 
 def _print_summary(path: Path, quiet: bool) -> None:
@@ -390,7 +401,7 @@ def cmd_inspect(args) -> int:
         return 0
     print(f"{s['name']} ({s['kind']}, schema {s['schema']}) at {s['path']}")
     t = s["tile"]
-    print(f"  tile: {t['resolution'][0]}×{t['resolution'][1]} texels, extent {t['extent']}, "
+    print(f"  tile: {_tile_words(s)}, extent {t['extent']}, "
           f"{'periodic' if t['periodic'] else 'not periodic'}")
     d = s["directions"]
     print(f"  directions: {d.get('count')} over the {d.get('domain')} ({d.get('method')})")
