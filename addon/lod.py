@@ -1,12 +1,26 @@
 """Levels of detail (thesis 6.1, 6.5): the BRDF-level group and the distance blend.
 
 The BRDF level shades a distant garment with the tile's simulated BRDF —
-the same light transport (shadowing, masking, scattering) as the
-heightfield cloth, averaged over the tile — so switching levels keeps the
-illumination consistent. The bundle's BRDF table (``brdf.exr``) is averaged
-over azimuths into an isotropic S×S table ``F(cos θ_l, cos θ_v)``
-(``precompute.cloth_model.brdf_lod_table``), kept as a packed float image
-and looked up bilinearly; ``cloth_model.shade_brdf_level`` is the CPU twin.
+the same light transport (shadowing, masking, scattering) as the near
+level, averaged over the tile — so switching levels keeps the illumination
+consistent.
+
+Heightfield bundles
+    The bundle's BRDF table (``brdf.exr``) is averaged over azimuths into an
+    isotropic S×S table ``F(cos θ_l, cos θ_v)``
+    (``precompute.cloth_model.brdf_lod_table``), kept as a packed float
+    image and looked up bilinearly; ``cloth_model.shade_brdf_level`` is the
+    CPU twin.
+Mesh bundles (BTF cloth)
+    The BRDF table is the tile average of the BTF (6.1), holes included
+    (coverage = 1 − transparency), so it is built as a BTF of 1×1-pixel
+    images (``cloth_model.BTFCloth.from_brdf``) on the *same* light and view
+    grids as the BTF material and drawn by the BTF Cloth node builder
+    (``addon/nodes_btf.py``) under the BRDF Level name: the same 16 taps in
+    the tangent frame (azimuth-dependent, unlike the isotropic table), the
+    same ambient quadrature and hole compositing, so the far level is the
+    near level's tile average up to the difference between the two baked
+    products. ``BTFCloth.shade`` of that model is the CPU twin.
 
 The distance blend mixes the two levels with
 ``smoothstep(near, far, distance to the camera)`` (Camera Data → View
@@ -40,10 +54,67 @@ def lod_image(b):
     return img
 
 
-def build(b, *, name: str | None = None, per_light: bool | None = None):
-    """Build (or rebuild) the BRDF-level group of bundle ``b`` (needs its ``brdf`` product)."""
+def mesh_grids(b, grid=None) -> tuple:
+    """(G_l, G_v) of the BTF material of mesh bundle ``b`` (the defaults of ``BTFCloth.from_btf``).
+
+    Read from the manifest (no BTF images are loaded); a mesh bundle without
+    a BTF gets the grids of its BRDF table's direction counts.
+    """
+    from ..precompute.cloth_model import btf_grid_size
+
+    if grid is not None:
+        return int(grid), int(grid)
+    p = b.products.get("btf")
+    if p is not None:
+        r = int(p.get("resolution") or p["layout"]["tile_size"][0])
+        return btf_grid_size(len(p["lights"]), r), btf_grid_size(len(p["views"]), r)
+    t = b.brdf
+    return btf_grid_size(len(t.lights), 1), btf_grid_size(len(t.views), 1)
+
+
+def current_grids(b):
+    """The grids of the existing BRDF-level group of mesh bundle ``b`` (those of its BTF material), else None."""
+    tree = bpy.data.node_groups.get(group_name(b.name))
+    grid = tree.get("loomlight_btf_grid") if tree is not None and tree.get(nodes_common.BUILDER_KEY) == BUILDER else None
+    return (int(grid[0]), int(grid[1])) if grid is not None and len(grid) == 2 else None
+
+
+def mesh_level_model(b, grids=None):
+    """The BRDF level of mesh bundle ``b`` as ``cloth_model.BTFCloth`` (BundleError without a brdf product)."""
+    from ..precompute import cloth_model
+
+    gl, gv = grids if grids is not None else mesh_grids(b)
+    sphere = bool(b.products["brdf"].get("sphere", False)) if "brdf" in b.products else False
+    return cloth_model.BTFCloth.from_brdf(b.brdf, int(gl), int(gv), sphere=sphere)
+
+
+def _build_mesh_level(b, name, per_light, grids, model=None):
+    from . import nodes_btf
+
+    model = model if model is not None else mesh_level_model(b, grids)
+    key = f"{b.products['brdf']['files']['values']}#grid{model.grid_lights}x{model.grid_views}"
+    img = bundles.derived_image(b, key, model.atlas(), name=f"{b.name}/brdf_grid{model.grid_lights}")
+    try:
+        # 1×1-pixel images: Closest reads the one texel wherever the tile coordinate falls.
+        return nodes_btf.build(b, img, model, name=name or group_name(b.name), interpolation='Closest',
+                               per_light=per_light, builder=BUILDER)
+    except BaseException:
+        if img.users == 0:
+            bpy.data.images.remove(img)
+        raise
+
+
+def build(b, *, name: str | None = None, per_light: bool | None = None, grids=None, model=None):
+    """Build (or rebuild) the BRDF-level group of bundle ``b`` (needs its ``brdf`` product).
+
+    A mesh bundle gets the grid form of its BRDF (see the module docstring)
+    on ``grids`` = (G_l, G_v), by default those of its BTF material
+    (:func:`mesh_grids`); ``model`` is a ready :func:`mesh_level_model`.
+    """
     if per_light is None:
         per_light = nodes_common.has_light_nodes()
+    if b.is_mesh:
+        return _build_mesh_level(b, name, per_light, grids, model)
     img = lod_image(b)
     albedo = tuple(img["loomlight_mean_albedo"])
     name = name or group_name(b.name)

@@ -11,7 +11,8 @@ group is mixed in with the distance to the camera (``addon/lod.py``).
 
 A bundle with a ``btf`` product (a mesh tile, thesis 7.4.2) gets the BTF
 Cloth material (``addon/nodes_btf.py``): blended, with transparent shadows,
-so its holes show what is behind.
+so its holes show what is behind. Its distance blend goes to the bundle's
+BRDF table on the BTF's own grids (``addon/lod.py``), holes included.
 
 Rebuilding a material of the same name reuses it (objects keep it).
 
@@ -111,31 +112,37 @@ def material_kind(b, kind='AUTO') -> str:
     return 'BTF' if "btf" in b.products else 'HEIGHTFIELD'
 
 
-def build_btf_material(b, scene, *, name=None, interpolation='Linear', key_light=None, tiling=None, grid=None):
+def build_btf_material(b, scene, *, name=None, interpolation='Linear', key_light=None, tiling=None, grid=None,
+                       use_lod=None):
     """Build (or rebuild) the BTF-cloth material of bundle ``b``; returns the material.
 
-    The BTF is read and resampled first: a bundle without a btf product or
-    with a broken atlas raises BundleError before any data-block changes.
-    ``grid`` sets the light/view grid side (default
-    ``cloth_model.btf_grid_size``).
+    The BTF is read and resampled first (and, with the distance blend, the
+    BRDF table): a bundle without a btf product or with a broken atlas (or
+    without a brdf product when ``use_lod``) raises BundleError before any
+    data-block changes. ``grid`` sets the light/view grid side (default
+    ``cloth_model.btf_grid_size``); the BRDF level uses the same grids.
     """
-    opts = dict(_settings(scene), use_lod=False)
+    opts = _settings(scene)
     if tiling is not None:
         opts["tiling"] = tiling
+    if use_lod is not None:
+        opts["use_lod"] = use_lod
     from ..precompute import cloth_model
 
     model = cloth_model.BTFCloth.from_bundle(b, grid)  # checks everything before data-blocks change
+    far_model = lod.mesh_level_model(b, (model.grid_lights, model.grid_views)) if opts["use_lod"] else None
     key_light = key_light if key_light is not None else default_key_light(scene)
     image, model = bundles.btf_image(b, model=model)
     try:
         group = nodes_btf.build(b, image, model, interpolation=interpolation)
+        far_group = lod.build(b, model=far_model) if far_model is not None else None
     except BaseException:
         if image.users == 0:
             bpy.data.images.remove(image)
         raise
 
     def fill(mat):
-        _fill(mat, group, None, scene, key_light, opts)
+        _fill(mat, group, far_group, scene, key_light, opts)
         nodes_btf.configure_material(mat)
 
     return _material(name or material_name(b.name, 'BTF'), 'BTF', nodes_btf.BUILDER, b, scene, key_light, fill)
@@ -144,11 +151,17 @@ def build_btf_material(b, scene, *, name=None, interpolation='Linear', key_light
 def build_brdf_material(b, scene, *, name=None, key_light=None):
     """The plain BRDF-level material of bundle ``b`` (for distant objects)."""
     b.brdf  # noqa: B018 - checks the product before anything changes
+    model = lod.mesh_level_model(b, lod.current_grids(b)) if b.is_mesh else None  # mesh tile: BTF grids, holes
     key_light = key_light if key_light is not None else default_key_light(scene)
-    group = lod.build(b)
+    group = lod.build(b, model=model)
     opts = dict(_settings(scene), use_lod=False)
-    return _material(name or material_name(b.name, 'BRDF'), 'BRDF', lod.BUILDER, b, scene, key_light,
-                     lambda mat: _fill(mat, group, None, scene, key_light, opts))
+
+    def fill(mat):
+        _fill(mat, group, None, scene, key_light, opts)
+        if model is not None:
+            nodes_btf.configure_material(mat)
+
+    return _material(name or material_name(b.name, 'BRDF'), 'BRDF', lod.BUILDER, b, scene, key_light, fill)
 
 
 def _fill(mat, group, far_group, scene, key_light, opts) -> None:

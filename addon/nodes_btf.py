@@ -49,7 +49,7 @@ def group_name(bundle_name: str) -> str:
 
 
 def build(bundle, image, model, *, name: str | None = None, interpolation: str = 'Linear',
-          per_light: bool | None = None):
+          per_light: bool | None = None, builder: str = BUILDER):
     """Build (or rebuild) the group for ``bundle``.
 
     Parameters
@@ -66,6 +66,9 @@ def build(bundle, image, model, *, name: str | None = None, interpolation: str =
         Sampling inside each image (Linear wraps periodically through the border).
     per_light : bool, optional
         Build the Per-Light output (default: where the nodes exist).
+    builder : str
+        Builder tag of the group (``addon/lod.py`` builds a mesh bundle's
+        BRDF level with this function, from ``BTFCloth.from_brdf``).
 
     Returns
     -------
@@ -81,7 +84,7 @@ def build(bundle, image, model, *, name: str | None = None, interpolation: str =
     if tuple(image.size) != (width, height):
         raise ValueError(f"BTF atlas {image.name!r} is {tuple(image.size)}, expected {(width, height)}")
     name = name or group_name(bundle.name)
-    with nodes_common.rebuilt_group(name, BUILDER) as tree:
+    with nodes_common.rebuilt_group(name, builder) as tree:
         tree["loomlight_bundle"] = str(bundle.path)
         tree["loomlight_btf_grid"] = [gl, gv]
         _interface(tree, per_light)

@@ -5,8 +5,11 @@ The group evaluates the model of ``precompute/cloth_model.py`` per pixel
 bump normal from ``normals.exr`` in the UV map's tangent frame, the tile's
 micro BRDF (``material.exr``, ``material_lobe.exr``), the ellipse shadow
 test of eqs. 6.1–6.3 (``ellipse_*.exr``) with the light projected into the
-tangent plane, and indirect light interpolated between the scatter regions
-(``scatter_regions.exr``) with normalized cosine-power weights.
+tangent plane, times the horizon factor (0 for a light at or below the
+tangent plane, rising over ``cloth_model.HORIZON_WIDTH`` in l_z), and
+indirect light interpolated between the scatter regions
+(``scatter_regions.exr``) with normalized cosine-power weights, per unit
+macro irradiance and scaled by ``max(l_z, 0)`` (0 below the horizon).
 
 Outputs
 -------
@@ -160,6 +163,14 @@ def _scatter_setup(g: Graph, bundle, images, t, interpolation):
     return float(entry["exponent"]), taps
 
 
+def _horizon(g: Graph, lz):
+    """``cloth_model.horizon``: t(2 − t) with t = clamp(l_z / HORIZON_WIDTH, 0, 1)."""
+    from ..precompute.cloth_model import HORIZON_WIDTH
+
+    t = g.math('MULTIPLY', lz, 1.0 / HORIZON_WIDTH, clamp=True)
+    return g.mul(t, g.sub(2.0, t))
+
+
 def _radiance(g: Graph, e_data, l, e_cos, e):
     """E·cos·f·σ + E·I for one light direction ``l`` (world): a colour socket."""
     (T, B, N, n, v, ndv, vmask, lambert, ks, exponent, blinn, norm, e0, e1, softness, scatter) = e_data
@@ -179,7 +190,7 @@ def _radiance(g: Graph, e_data, l, e_cos, e):
     py = g.sub(g.mul(ax, dy), g.mul(ay, dx))
     q = g.sub(g.sub(1.0, g.div(g.mul(px, px), g.maximum(g.mul(r1, r1), 1e-12))),
               g.div(g.mul(py, py), g.maximum(g.mul(r2, r2), 1e-12)))
-    sigma = g.mul(g.math('MULTIPLY_ADD', q, g.div(1.0, softness), 0.5, clamp=True), g.gt(lz, 0.0))
+    sigma = g.mul(g.math('MULTIPLY_ADD', q, g.div(1.0, softness), 0.5, clamp=True), _horizon(g, lz))
     out = g.scale(g.vmul(f, e_cos), sigma)
     if scatter is not None:
         exponent_r, taps = scatter
@@ -187,9 +198,11 @@ def _radiance(g: Graph, e_data, l, e_cos, e):
         acc = wsum = None
         for centre, col in taps:
             w = g.math('POWER', g.maximum(g.dot(lt, centre), 0.0), exponent_r)
-            term = g.scale(col, w)
+            # Map per unit macro irradiance: I_k / c_k,z (scatter_regions.map_weights).
+            term = g.scale(col, g.mul(w, 1.0 / max(centre[2], 1e-6)))
             acc = term if acc is None else g.vadd(acc, term)
             wsum = w if wsum is None else g.add(wsum, w)
-        ind = g.scale(acc, g.div(1.0, g.maximum(wsum, 1e-12)))
+        # × max(l_z, 0): the light's irradiance on the macro surface (0 at and below the horizon).
+        ind = g.scale(acc, g.div(g.maximum(lz, 0.0), g.maximum(wsum, 1e-12)))
         out = g.vadd(out, g.vmul(ind, e))
     return out

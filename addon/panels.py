@@ -14,6 +14,17 @@ def light_mode_text(mat) -> str:
     return f"EEVEE and Cycles: {key} + world ambient"
 
 
+def level_blend(mat):
+    """(near, far) of a material's distance blend to the BRDF level (``addon/lod.py``), or None."""
+    tree = mat.node_tree
+    if tree is None:
+        return None
+    rng = next((n for n in tree.nodes if n.bl_idname == "ShaderNodeMapRange" and n.label == "Level of Detail"), None)
+    if rng is None:
+        return None
+    return rng.inputs["From Min"].default_value, rng.inputs["From Max"].default_value
+
+
 def draw_settings(layout, context) -> None:
     scene = context.scene
     s = scene.loomlight
@@ -71,6 +82,10 @@ def draw_settings(layout, context) -> None:
         box.label(text=light_mode_text(mat))
         if mat.loomlight.kind == 'BTF':
             box.label(text="BTF: Strength sets the holes' transparency (1 = as baked)", icon='MOD_CLOTH')
+        blend = level_blend(mat)
+        if blend is not None:
+            box.label(text=f"Distance blend: to the BRDF level between {blend[0]:g} and {blend[1]:g}",
+                      icon='MOD_DECIM')
         if not nodes_common.has_light_nodes():
             box.label(text="This Blender has no per-light nodes: key-light mode", icon='INFO')
 

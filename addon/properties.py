@@ -118,7 +118,7 @@ class LoomlightSceneSettings(_Attached, bpy.types.PropertyGroup):
     use_lod: BoolProperty(name="Distance Blend", default=False,
                           description="Blend to the BRDF-level material with the distance to the camera")
     lod_near: FloatProperty(name="Near", default=5.0, min=0.0, unit='LENGTH',
-                            description="Closer than this: heightfield cloth")
+                            description="Closer than this: the full cloth material (heightfield or BTF)")
     lod_far: FloatProperty(name="Far", default=20.0, min=0.0, unit='LENGTH',
                            description="Farther than this: BRDF level")
 

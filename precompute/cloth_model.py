@@ -18,17 +18,26 @@ Heightfield cloth (thesis 6.3, 6.5), per pixel with garment UV ``uv``:
   normalized Phong or Blinn–Phong lobe of the texel, zero unless n·l, n·v > 0;
 * ellipse shadow (eqs. 6.1–6.3) of the light projected into the tangent
   plane, with a soft edge of width ``softness`` around the test's zero:
-  ``q = 1 − l'_x²/r1² − l'_y²/r2²``, ``σ = [l_z>0]·clamp(q/softness + ½, 0, 1)``;
-* indirect light from the scatter regions: ``I = Σ_k w_k(l) I_k`` with
-  normalized cosine-power weights (``scatter_regions.py``);
+  ``q = 1 − l'_x²/r1² − l'_y²/r2²``, ``σ = h(l_z)·clamp(q/softness + ½, 0, 1)``
+  with the horizon factor ``h`` (:func:`horizon`: 0 at and below the
+  horizon, ``t(2 − t)`` with ``t = clamp(l_z/HORIZON_WIDTH, 0, 1)`` above;
+  light from below cannot reach the top of a heightfield, and near the
+  horizon the per-texel ellipses no longer shadow the bump normals that face
+  the light, so without h the direct term would jump at the horizon);
+* indirect light from the scatter regions:
+  ``I = max(l_z, 0) · Σ_k w_k(l) I_k / c_k,z`` with normalized cosine-power
+  weights (``scatter_regions.map_weights``), 0 at and below the horizon;
 * radiance ``L = tint · (E · (f · max(n·l, 0) · σ + I) + ambient · albedo)``
   for a distant light of irradiance E (RGB; a Blender sun of strength S and
   colour C has E = S·C).
 
-BRDF level (thesis 6.1, 6.5: the same bundle for distant objects): the
-bundle's BRDF table averaged over azimuths into an isotropic table
-``F(cos θ_l, cos θ_v)`` on an S×S grid (texel centres at (i+½)/S, bilinear,
-clamped), ``L = tint · (E · F · max(l_z, 0) + ambient · mean albedo)``.
+BRDF level (thesis 6.1, 6.5: the same bundle for distant objects): for a
+heightfield bundle the BRDF table averaged over azimuths into an isotropic
+table ``F(cos θ_l, cos θ_v)`` on an S×S grid (texel centres at (i+½)/S,
+bilinear, clamped), ``L = tint · (E · F · max(l_z, 0) + ambient · mean
+albedo)``; for a mesh bundle (BTF cloth) the table as a BTF of 1×1 images
+on the BTF's light and view grids (:meth:`BTFCloth.from_brdf`), so the far
+level is the tile average of the near one, holes included.
 """
 
 from __future__ import annotations
@@ -42,6 +51,10 @@ from .errors import InputError
 
 #: Default width of the soft edge of the ellipse test (in units of q).
 DEFAULT_SOFTNESS = 0.05
+#: Width in l_z = cos θ_l (about 8.6°) over which the horizon factor rises from 0 to 1. Chosen so the
+#: tile-averaged direct term keeps following the cosine down to the horizon (it is ~0.9 · l_z · albedo/π
+#: above 10° on the test weaves; without the factor the ellipses leave half the texels lit at l_z → 0).
+HORIZON_WIDTH = 0.15
 #: Side of the isotropic BRDF-level table.
 LOD_TABLE_SIZE = 8
 INTERPOLATIONS = ("closest", "linear")
@@ -196,10 +209,10 @@ class HeightfieldCloth:
         return np.asarray(tint, dtype=np.float64) * (e * total + np.asarray(ambient, dtype=np.float64) * albedo)
 
     def indirect(self, t: np.ndarray, light: np.ndarray, interpolation: str = "closest") -> np.ndarray:
-        """Σ_k w_k(l) I_k at tile coordinates t (...,2) → (...,3) float64."""
-        from .scatter_regions import weights
+        """``max(l_z, 0) · Σ_k w_k(l) I_k / c_k,z`` at tile coordinates t (...,2) → (...,3) float64."""
+        from .scatter_regions import map_weights
 
-        w = weights(light, self.centres, self.exponent_regions)
+        w = map_weights(light, self.centres, self.exponent_regions)
         h, wd = self.shape
         # The atlas is clamped half a texel inside each tile, as in the node group.
         tc = np.stack([np.clip(t[..., 0], 0.5 / wd, 1 - 0.5 / wd), np.clip(t[..., 1], 0.5 / h, 1 - 0.5 / h)], -1)
@@ -222,8 +235,19 @@ def lobe(ndl, ndv, ldv, exponent, blinn) -> np.ndarray:
     return norm * np.maximum(c, 0.0) ** exponent * ((ndl > 0) & (ndv > 0))
 
 
+def horizon(lz, width: float = HORIZON_WIDTH):
+    """Horizon factor of the light's cosine l_z: 0 for l_z ≤ 0, ``t(2 − t)``, ``t = clamp(l_z/width, 0, 1)``.
+
+    Continuous with a continuous slope at l_z = width, and proportional to
+    l_z (slope 2/width) just above the horizon, so the direct term of a bump
+    normal facing a grazing light vanishes as the cosine does.
+    """
+    t = np.clip(np.asarray(lz, dtype=np.float64) / float(width), 0.0, 1.0)
+    return t * (2.0 - t)
+
+
 def ellipse_shadow(e0: np.ndarray, e1: np.ndarray, light: np.ndarray, softness: float = DEFAULT_SOFTNESS):
-    """Soft ellipse test of eqs. 6.1–6.3 for a light in the tangent frame → (...) float64 in [0, 1]."""
+    """Soft ellipse test of eqs. 6.1–6.3 times :func:`horizon` for a light in the tangent frame → (...) in [0, 1]."""
     dx = light[0] - e0[..., 0]
     dy = light[1] - e0[..., 1]
     ax, ay = e1[..., 0], e1[..., 1]
@@ -232,7 +256,7 @@ def ellipse_shadow(e0: np.ndarray, e1: np.ndarray, light: np.ndarray, softness: 
     r1 = np.maximum(e0[..., 2] ** 2, 1e-12)
     r2 = np.maximum(e1[..., 2] ** 2, 1e-12)
     q = 1.0 - lx * lx / r1 - ly * ly / r2
-    return np.clip(q / softness + 0.5, 0.0, 1.0) * (light[2] > 0)
+    return np.clip(q / softness + 0.5, 0.0, 1.0) * horizon(light[2])
 
 
 # ------------------------------------------------------------------ BRDF level
@@ -406,6 +430,42 @@ class BTFCloth:
             tiles[j, -1, ..., :3] = amb
             tiles[j, -1, ..., 3] = stored[..., 3].mean(axis=0)
         return cls(tiles=tiles, grid_lights=gl, grid_views=gv)
+
+    @classmethod
+    def from_brdf(cls, table, grid: Optional[int] = None, grid_views: Optional[int] = None, *,
+                  sphere: bool = False) -> "BTFCloth":
+        """The BRDF level of a mesh tile in the same form: its BRDF table as a BTF of 1×1-pixel images.
+
+        A BTF image's mean over the tile is the BRDF sample of the same pair
+        (thesis 6.1; ``precompute.btf``: RGB premultiplied, passing rays count
+        0, as in the BRDF), so the table (``Bundle.brdf``: lights (L,3),
+        views (V,3), values (L,V,3), transparency (V,)) is the BTF with one
+        pixel per image, RGB = the BRDF value, A = coverage = 1 − transparency
+        of the view. Resampled like :meth:`from_btf`; with the near level's
+        grids the light and view taps are the same, so the BRDF level shaded
+        by :meth:`shade` is the tile average of the BTF model up to the
+        difference between the two simulated tables (holes included: the
+        pixel is ``c + (1 − α)·background`` on both levels). G defaults to
+        :func:`btf_grid_size` of the table's direction counts.
+        """
+        from . import btf as btfmod
+
+        lights = np.asarray(table.lights, dtype=np.float64)
+        views = np.asarray(table.views, dtype=np.float64)
+        values = np.asarray(table.values, dtype=np.float32)
+        if values.shape != (len(lights), len(views), 3):
+            raise InputError(f"BRDF table values must be (L={len(lights)}, V={len(views)}, 3), got {values.shape}")
+        trans = getattr(table, "transparency", None)
+        trans = np.zeros(len(views), np.float32) if trans is None else np.asarray(trans, dtype=np.float32)
+        images = np.empty((len(views), len(lights), 1, 1, 4), np.float32)
+        images[..., :3] = values.transpose(1, 0, 2)[:, :, None, None, :]
+        images[..., 3] = np.clip(1.0 - trans, 0.0, 1.0)[:, None, None, None]
+        as_btf = btfmod.BTF(lights=lights, views=views, images=images, bounces=int(getattr(table, "bounces", 0)),
+                            sphere=bool(sphere))
+        gl = int(grid) if grid is not None else btf_grid_size(len(lights), 1)
+        gv = int(grid_views) if grid_views is not None else (
+            int(grid) if grid is not None else btf_grid_size(len(views), 1))
+        return cls.from_btf(as_btf, gl, gv)
 
     @classmethod
     def from_bundle(cls, b, grid: Optional[int] = None, grid_views: Optional[int] = None) -> "BTFCloth":

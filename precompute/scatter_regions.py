@@ -9,10 +9,17 @@ tile (all bounces, direct light excluded) toward the macro normal, for a
 distant light from c_k of irradiance 1 (a sun of strength 1 facing it), with
 ray-traced shadows. At render time the map for light l is
 
-    I(l) = Σ_k w_k(l) I_k,   w_k(l) = max(0, c_k·l)^m / Σ_j max(0, c_j·l)^m
+    I(l) = max(l_z, 0) · Σ_k w_k(l) I_k / c_k,z,   w_k(l) = max(0, c_k·l)^m / Σ_j max(0, c_j·l)^m
 
 (normalized cosine-power weights, the scheme the shadow fractions of general
-micro geometry use). The view direction is fixed to the macro normal: the
+micro geometry use). The weights interpolate the maps *per unit irradiance
+on the macro surface* (I_k / c_k,z: the light from c_k puts c_k,z on it), and
+the light's own macro irradiance ``max(l_z, 0)`` scales the result: the
+scattered light falls with the flux that enters the tile, as the cosine
+does, and is 0 for a light at or below the horizon (light from below cannot
+reach the top of a heightfield) — the weights alone stay non-zero down to
+60° below the horizon through the ring centres. At a centre (where the
+weights are ~one-hot) I(c_k) = I_k. The view direction is fixed to the macro normal: the
 scattered light is mostly diffuse, and a view dependence would multiply the
 maps (a known limit, see docs/garment-guide.md).
 
@@ -62,9 +69,13 @@ class ScatterRegions:
         """Normalized weights (..., K) for light directions (..., 3)."""
         return weights(light, self.centres, self.exponent)
 
+    def map_weights(self, light) -> np.ndarray:
+        """The factors of the maps in I(l), (..., K): see :func:`map_weights`."""
+        return map_weights(light, self.centres, self.exponent)
+
     def indirect(self, light) -> np.ndarray:
-        """I(l) for one light direction: (H,W,3) float32."""
-        w = self.weights(np.asarray(light, dtype=np.float64))
+        """I(l) for one light direction: (H,W,3) float32 (zero at and below the horizon)."""
+        w = self.map_weights(np.asarray(light, dtype=np.float64))
         return np.einsum("k,khwc->hwc", w, self.maps).astype(np.float32)
 
 
@@ -91,6 +102,19 @@ def weights(light, centres_, exponent: float) -> np.ndarray:
     c = np.asarray(centres_, dtype=np.float64)
     p = np.maximum(l @ c.T, 0.0) ** float(exponent)
     return p / np.maximum(p.sum(axis=-1, keepdims=True), 1e-12)
+
+
+def map_weights(light, centres_, exponent: float) -> np.ndarray:
+    """Factors of the maps in ``I(l) = Σ_k a_k(l) I_k``: ``a_k = max(l_z, 0) · w_k(l) / c_k,z`` → (..., K).
+
+    Continuous in the light direction, 0 for lights at or below the horizon
+    (l_z ≤ 0), proportional to l_z just above it. Lights are used as given
+    (unit vectors expected).
+    """
+    l = np.asarray(light, dtype=np.float64)
+    c = np.asarray(centres_, dtype=np.float64)
+    lz = np.maximum(l[..., 2:3], 0.0)
+    return weights(l, c, exponent) * lz / np.maximum(c[:, 2], 1e-6)
 
 
 def bake(vis, brdf, scene, *, bounces: int, count: int = DEFAULT_COUNT, exponent: float = DEFAULT_EXPONENT,

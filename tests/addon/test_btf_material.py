@@ -8,7 +8,11 @@ camera looking down; Tiling 2 on 16² images puts every pixel centre of the
 pixel is one texel of the CPU model (``cloth_model.BTFCloth``). The light
 and view grids are 4×4: the view from the zenith lies in the middle of a
 grid cell, so the view blend uses all four nodes. Two EEVEE renders (the
-per-light and the key-light mode), one tiny Cycles render.
+per-light and the key-light mode), one tiny Cycles render. The distance
+blend to the BRDF level needs a bundle with a brdf product too: a small
+mesh bake of the plain-weave-cotton preset; one EEVEE render of the far
+level against its CPU twin (``BTFCloth.from_brdf``), one tiny Cycles render
+of the blended material.
 """
 
 import shutil
@@ -27,6 +31,20 @@ TILING = 2.0
 GRID = 4
 TOLERANCE = 2.0 / 255.0
 WORLD = (0.03, 0.06, 0.12)
+
+
+@pytest.fixture(scope="module")
+def lod_bundle(source_addon, tmp_path_factory):
+    """A mesh bake of the plain-weave-cotton preset, small: it has both a brdf and a btf product."""
+    folder = tmp_path_factory.mktemp("btf_lod")
+    text = (_cloth.REPO / "presets/plain-weave-cotton.toml").read_text()
+    text += ("\n[bake]\ndirections = 32\nbounces = 1\nbrdf_lights = 16\nbrdf_views = 16\n"
+             "btf_lights = 16\nbtf_views = 16\nbtf_resolution = 16\n")
+    (folder / "cotton.toml").write_text(text)
+    out = folder / "cotton.loom"
+    subprocess.run([sys.executable, "-m", "precompute", "bake", str(folder / "cotton.toml"), "--out", str(out),
+                    "--quiet"], cwd=_cloth.REPO, check=True, capture_output=True, text=True, timeout=300)
+    return out
 
 
 @pytest.fixture(scope="module")
@@ -269,3 +287,95 @@ def test_cycles_renders_the_btf_material(btf_bundle, tmp_path):
     pixels = _cloth.render_png(tmp_path / "btf_cycles.png")
     print(f"BTF Cycles: render {time.perf_counter() - t0:.1f} s")
     assert np.isfinite(pixels).all() and pixels.mean() > 0.05, "the key light lights the cloth in Cycles"
+
+
+# -- levels of detail: the distance blend to the BRDF level of the same bundle ---------------------------------------
+
+
+def lod_material(bundle_path, *, near=5.0, far=20.0, grid=GRID):
+    from loomlight.addon import materials
+    from loomlight.precompute import bundle
+
+    scene = bpy.context.scene
+    scene.loomlight.use_lod = True
+    scene.loomlight.lod_near, scene.loomlight.lod_far = near, far
+    return materials.build_btf_material(bundle.open(bundle_path), scene, interpolation='Closest', tiling=TILING,
+                                        grid=grid)
+
+
+def test_distance_blend_is_built_idempotently_from_the_same_bundle(lod_bundle):
+    from loomlight.addon import lod, materials, nodes_btf, panels
+    from loomlight.precompute import bundle
+    from tests.addon.test_materials import _FakeLayout
+
+    b = bundle.open(lod_bundle)
+    assert {"brdf", "btf"} <= set(b.products)
+    bpy.ops.mesh.primitive_plane_add()
+    mat = lod_material(lod_bundle)
+    bpy.context.object.data.materials.append(mat)
+    tree = mat.node_tree
+    groups = {n.node_tree.name: n.node_tree for n in tree.nodes if n.bl_idname == "ShaderNodeGroup"}
+    assert set(groups) == {nodes_btf.group_name(b.name), lod.group_name(b.name)}
+    far = groups[lod.group_name(b.name)]
+    assert far["loomlight_builder"] == lod.BUILDER and list(far["loomlight_btf_grid"]) == [GRID, GRID]
+    assert sum(n.bl_idname == "ShaderNodeMixShader" and n.inputs[0].is_linked
+               and n.inputs[0].links[0].from_node.bl_idname == "ShaderNodeMapRange" for n in tree.nodes) == 2
+    assert panels.level_blend(mat) == (5.0, 20.0)
+    log = []
+    panels.draw_settings(_FakeLayout(log), bpy.context)
+    assert any(text.startswith("Distance blend") for text in log)
+    state = data_state()
+    counts = (len(tree.nodes), len(far.nodes), len(bpy.data.images))
+    again = lod_material(lod_bundle)
+    assert again == mat and data_state() == state
+    assert (len(mat.node_tree.nodes), len(far.nodes), len(bpy.data.images)) == counts
+    # The BRDF-level material of the same bundle is that group (the BTF grids, holes: blended).
+    brdf = materials.build_brdf_material(b, bpy.context.scene)
+    assert brdf.loomlight.kind == 'BRDF'
+    assert lod.group_name(b.name) in {n.name for n in brdf.node_tree.nodes}
+    assert list(far["loomlight_btf_grid"]) == [GRID, GRID], "the BTF material's grids are kept"
+    if hasattr(brdf, "surface_render_method"):
+        assert brdf.surface_render_method == 'BLENDED'
+
+
+def test_distance_blend_needs_the_brdf_and_changes_nothing_without_it(btf_bundle):
+    """The CLI's btf bundle has no brdf product: reported before any data-block changes."""
+    from loomlight.precompute.errors import BundleError
+
+    before = data_state()
+    with pytest.raises(BundleError, match="brdf"):
+        lod_material(btf_bundle)
+    assert data_state() == before
+
+
+@pytest.mark.skipif(not hasattr(bpy.types, "ShaderNodeLightAccumulation"), reason="needs EEVEE's per-light nodes")
+def test_far_level_eevee_matches_the_cpu_model(lod_bundle, tmp_path):
+    """Beyond Far (the camera is 5 away): the BRDF level alone, against ``BTFCloth.from_brdf``'s shading."""
+    from loomlight.addon import lod
+    from loomlight.precompute import bundle
+
+    plane, sun = _cloth.plane_scene(SIZE, sun_rotation=(45.0, 0.0, 60.0), strength=2.5)
+    world_colour(WORLD)
+    plane.data.materials.append(lod_material(lod_bundle, near=0.5, far=1.0))
+    t0 = time.perf_counter()
+    gpu = _cloth.render_png(tmp_path / "btf_far.png")
+    seconds = time.perf_counter() - t0
+    b = bundle.open(lod_bundle)
+    far = lod.mesh_level_model(b, (GRID, GRID))
+    ref = reference(far, sun)
+    diff = np.abs(gpu - ref)
+    print(f"BTF far level (per-light): max |GPU - CPU| = {diff.max() * 255:.2f}/255, render {seconds:.1f} s")
+    assert ref.max() > 0.2
+    assert diff.max() <= TOLERANCE + 1e-6
+
+
+def test_cycles_renders_the_btf_material_with_distance_blend(lod_bundle, tmp_path):
+    plane, sun = _cloth.plane_scene(16, engine='CYCLES')
+    scene = bpy.context.scene
+    scene.cycles.samples = 1
+    scene.cycles.device = 'CPU'
+    plane.data.materials.append(lod_material(lod_bundle, near=4.0, far=6.0))  # the camera is in between
+    t0 = time.perf_counter()
+    pixels = _cloth.render_png(tmp_path / "btf_lod_cycles.png")
+    print(f"BTF + distance blend, Cycles: render {time.perf_counter() - t0:.1f} s")
+    assert np.isfinite(pixels).all() and pixels.mean() > 0.05

@@ -6,8 +6,10 @@ a texel centre, and the maps are sampled Closest, so each pixel is one texel
 of the model whatever EEVEE's sub-pixel jitter. One sun, black world, view
 transform "Standard", no dither: the 8-bit pixels must be within 2/255 of the
 CPU model's sRGB-encoded radiance. EEVEE takes a few seconds per render here
-(software GL), so there are two renders: the per-light mode and the
-key-light mode.
+(software GL), so there are two renders: the per-light mode (sun 35° above
+the plane) and the key-light mode with a low sun (4° above the plane, inside
+the horizon ramp of ``cloth_model.horizon``, where the indirect light is
+scaled by l_z: both go through the same node code in the two modes).
 """
 
 import time
@@ -70,7 +72,11 @@ def test_per_light_eevee_matches_cpu_model(tiny_bundle, tmp_path):
 
 
 def test_key_light_eevee_matches_cpu_model(tiny_bundle, tmp_path):
-    plane, sun = _cloth.plane_scene(SIZE, sun_rotation=(40.0, 0.0, -120.0), strength=3.0)
+    from loomlight.precompute import cloth_model
+
+    plane, sun = _cloth.plane_scene(SIZE, sun_rotation=(86.0, 0.0, -120.0), strength=3.0)
+    lz = float(sun.matrix_world.to_3x3().col[2][2])
+    assert 0.0 < cloth_model.horizon(lz) < 0.9, "the sun should be inside the horizon ramp"
     sun.data.color = (1.0, 0.9, 0.8)
     heightfield_material(tiny_bundle, plane, per_light=False)
     t0 = time.perf_counter()
@@ -80,4 +86,5 @@ def test_key_light_eevee_matches_cpu_model(tiny_bundle, tmp_path):
     diff = np.abs(gpu - ref)
     print(f"key light: max |GPU - CPU| = {diff.max() * 255:.2f}/255, mean {diff.mean() * 255:.3f}/255, "
           f"render {seconds:.1f} s")
+    assert ref.max() > 0.1, "the low sun should still light the tops of the yarns"
     assert diff.max() <= TOLERANCE + 1e-6

@@ -73,3 +73,180 @@ def test_brdf_lod_table_of_a_constant_brdf_is_constant():
     assert lod.shape == (4, 4, 3) and np.allclose(lod, 0.2)
     out = cloth_model.shade_brdf_level(lod, (0, 0.6, 0.8), (0, 0, 1), (1, 1, 1))
     assert np.allclose(out, 0.2 * 0.8)
+
+
+# -- the horizon (heightfield cloth): light from below cannot reach the top ------------------------------------------
+
+REPO = __import__("pathlib").Path(__file__).resolve().parents[2]
+
+
+def elevated(elevation_deg, azimuth_deg=0.0):
+    e, a = np.radians(elevation_deg), np.radians(azimuth_deg)
+    return np.stack([np.cos(e) * np.cos(a), np.cos(e) * np.sin(a), np.sin(e)], axis=-1)
+
+
+def bumped_model(size=4, tilt_deg=30.0):
+    """A flat-shadow tile (every texel sees the whole sky) whose bump normals lean toward +x, with scatter maps."""
+    m = flat_model(size, albedo=0.6, ks=0.2)
+    t = np.radians(tilt_deg)
+    normals = np.zeros_like(m.normals)
+    normals[...] = (np.sin(t), 0.0, np.cos(t))
+    c = scatter_regions.centres(9)
+    maps = np.random.default_rng(1).uniform(0.02, 0.1, (len(c), size, size, 3)).astype(np.float32)
+    return cloth_model.HeightfieldCloth(
+        normals=normals, albedo=m.albedo, specular=m.specular, exponent=m.exponent, blinn=m.blinn,
+        ellipse0=m.ellipse0, ellipse1=m.ellipse1, centres=c, exponent_regions=8.0, scatter=maps)
+
+
+def test_a_light_below_the_horizon_gives_no_light():
+    m = bumped_model()
+    uv = cloth_model.pixel_uvs(4, 4)
+    for elevation in (-0.01, -1.0, -10.0, -30.0, -59.0, -90.0):
+        l = elevated(elevation)
+        # The region weights alone do not vanish down to 60° below the horizon (the ring centres) ...
+        if elevation > -45.0:
+            assert scatter_regions.weights(l, m.centres, 8.0).sum() > 0.99
+        # ... the maps' factors do, and so does everything lit by the light (the bump normal faces it).
+        assert np.all(scatter_regions.map_weights(l, m.centres, 8.0) == 0)
+        out = m.shade(uv, l, (0.3, 0.0, 0.95), (3.0, 3.0, 3.0), ambient=(0.0, 0.0, 0.0))
+        assert np.all(out == 0), elevation
+        assert np.all(m.indirect(cloth_model.tile_coordinates(uv), l) == 0)
+    # Ambient light is not the light's: it stays.
+    out = m.shade(uv, elevated(-20.0), (0, 0, 1), (3.0, 3.0, 3.0), ambient=(0.1, 0.1, 0.1))
+    assert np.allclose(out, 0.1 * 0.6)
+
+
+def test_the_horizon_transition_is_continuous():
+    m = bumped_model()
+    uv = np.array([[0.1, 0.1]])
+    for step in (0.02, 0.01):
+        el = np.arange(-3.0, 20.0, step)
+        vals = np.stack([m.shade(uv, elevated(e), (0.3, 0.0, 0.95), (1, 1, 1))[0] for e in el])
+        jumps = np.abs(np.diff(vals, axis=0)).max(axis=1)
+        d_lz = np.abs(np.diff(np.sin(np.radians(el))))
+        # Lipschitz in l_z: f ≤ (albedo/π + ks·lobe) ~ 0.3, horizon slope 2/HORIZON_WIDTH, indirect slope ~0.2/c_z.
+        bound = (0.3 * 2.0 / cloth_model.HORIZON_WIDTH + 1.0) * d_lz
+        assert np.all(jumps <= bound), f"jump {jumps.max():.2e} at step {step}°"
+        assert vals[el < 0].max() == 0 and vals[el > 15].min() > 0.05
+
+
+def test_direct_light_just_above_the_horizon_tends_to_zero_as_the_cosine():
+    """Per texel: a bump normal facing a grazing light gets direct light ∝ l_z (not a jump, not faster)."""
+    m = bumped_model()
+    uv = np.array([[0.1, 0.1]])
+    ratio = []
+    for lz in (1e-2, 1e-3, 1e-4):
+        l = np.array([np.sqrt(1 - lz * lz), 0.0, lz])
+        direct = m.shade(uv, l, (0, 0, 1), (1, 1, 1), indirect=False)[0]
+        ratio.append(direct / lz)
+    assert np.all(ratio[-1] > 0) and np.allclose(ratio[-1], ratio[-2], rtol=2e-2)
+    assert np.allclose(ratio[-2], ratio[-3], rtol=0.15)
+    # The indirect term follows the light's irradiance on the macro surface: exactly ∝ l_z at a fixed azimuth.
+    t = cloth_model.tile_coordinates(uv)
+    i3, i4 = (m.indirect(t, np.array([np.sqrt(1 - z * z), 0.0, z])) for z in (1e-3, 1e-4))
+    assert np.allclose(i3 / 1e-3, i4 / 1e-4, rtol=1e-3) and i4.max() > 0
+    # Above the horizon ramp, a flat tile is still exactly Lambertian (the factor changes nothing there).
+    flat = flat_model()
+    l = elevated(30.0)
+    assert np.allclose(flat.shade(uv, l, (0, 0, 1))[0], 0.5 / np.pi * l[2])
+
+
+@pytest.fixture(scope="module")
+def weave_tile(tmp_path_factory):
+    """The bundled plain weave at 24² texels and 48 directions (a heightfield bundle with scatter regions)."""
+    from precompute import bundle, pipeline
+
+    folder = tmp_path_factory.mktemp("weave")
+    text = (REPO / "presets/plain-weave.toml").read_text()
+    text = text.replace("[128, 128]", "[24, 24]").replace("directions = 128", "directions = 48")
+    (folder / "pw.toml").write_text(text)
+    return cloth_model.HeightfieldCloth.from_bundle(bundle.open(pipeline.bake_preset(folder / "pw.toml",
+                                                                                      folder / "pw.loom")))
+
+
+def test_baked_tile_follows_the_cosine_down_to_the_horizon(weave_tile):
+    """Physics: the flux onto the lit micro surface is l_z per unit macro area, so the tile-averaged direct term
+    falls with l_z. Without the horizon factor the ellipses left half the texels lit at l_z → 0 (35× at 0.1°)."""
+    m = weave_tile
+    uv = cloth_model.pixel_uvs(*m.shape[::-1])
+    for azimuth in (0.0, 30.0, 90.0):
+        ref = m.shade(uv, elevated(30.0, azimuth), (0, 0, 1), indirect=False).mean() / np.sin(np.radians(30.0))
+        for elevation in (10.0, 5.0, 2.0, 0.5, 0.05):
+            l = elevated(elevation, azimuth)
+            direct = m.shade(uv, l, (0, 0, 1), indirect=False).mean()
+            assert 0.7 * ref <= direct / l[2] <= 1.3 * ref, (azimuth, elevation, direct / l[2] / ref)
+        below = m.shade(uv, elevated(-5.0, azimuth), (0, 0, 1), (1, 1, 1))
+        assert np.all(below == 0)
+
+
+def test_indirect_light_scales_with_the_macro_irradiance():
+    """Maps baked for lights of irradiance 1 from c_k: a tile that scatters J per unit macro irradiance has
+    I_k = c_k,z·J, and the interpolation gives back exactly l_z·J for every light above the horizon."""
+    m = bumped_model()
+    j = m.scatter[0]
+    model = cloth_model.HeightfieldCloth(**{**m.__dict__, "scatter": (m.centres[:, 2, None, None, None] * j)})
+    t = cloth_model.tile_coordinates(cloth_model.pixel_uvs(4, 4))
+    for l in (elevated(90.0), elevated(45.0, 10.0), elevated(12.0, 200.0), elevated(0.5, 77.0)):
+        assert np.allclose(model.indirect(t, l), l[2] * j, rtol=1e-5)
+
+
+# -- BRDF level of BTF cloth (mesh bundles): the tile average of the BTF (thesis 6.1) --------------------------------
+
+#: Stated tolerance of the far level against the tile-averaged near level, relative, per RGB channel:
+#: light and view within 45° of the normal / up to 75° (grazing, near the hot spot of back-scattering).
+LOD_TOLERANCE = {45: 0.05, 75: 0.12}
+
+
+@pytest.fixture(scope="module")
+def cotton_tile(tmp_path_factory):
+    """The bundled plain-weave-cotton mesh preset, baked small: brdf and btf products, 16 directions each."""
+    from precompute import bundle, pipeline
+
+    folder = tmp_path_factory.mktemp("cotton")
+    text = (REPO / "presets/plain-weave-cotton.toml").read_text()
+    text += "\n[bake]\ndirections = 32\nbounces = 1\nbrdf_lights = 16\nbrdf_views = 16\n" \
+            "btf_lights = 16\nbtf_views = 16\nbtf_resolution = 16\n"
+    (folder / "cotton.toml").write_text(text)
+    b = bundle.open(pipeline.bake_preset(folder / "cotton.toml", folder / "cotton.loom"))
+    assert {"brdf", "btf"} <= set(b.products)
+    near = cloth_model.BTFCloth.from_bundle(b, 4)
+    far = cloth_model.BTFCloth.from_brdf(b.brdf, near.grid_lights, near.grid_views)
+    return b, near, far
+
+
+def test_brdf_level_is_the_tile_average_of_the_btf(cotton_tile):
+    b, near, far = cotton_tile
+    assert far.resolution == 1 and far.tiles.shape[:2] == near.tiles.shape[:2]
+    uv = cloth_model.pixel_uvs(near.resolution, near.resolution)
+    worst = {k: 0.0 for k in LOD_TOLERANCE}
+    for tl in (0.0, 25.0, 45.0, 60.0, 75.0):
+        for tv in (0.0, 25.0, 45.0, 60.0, 75.0):
+            for pl in range(0, 360, 60):
+                for pv in range(15, 360, 60):
+                    l, v = elevated(90.0 - tl, pl), elevated(90.0 - tv, pv)
+                    want = near.shade(uv, l, v, (2.0, 2.0, 2.0)).mean(axis=(0, 1))
+                    got = far.shade(np.array([0.37, 0.61]), l, v, (2.0, 2.0, 2.0))
+                    err = np.abs(got / want - 1).max()
+                    for k in worst:
+                        if max(tl, tv) <= k:
+                            worst[k] = max(worst[k], err)
+    print("BRDF level vs tile-averaged BTF, largest relative difference:",
+          {f"≤{k}°": round(v, 4) for k, v in worst.items()})
+    assert all(worst[k] <= LOD_TOLERANCE[k] for k in worst), worst
+
+
+def test_brdf_level_keeps_the_holes_and_the_ambient(cotton_tile):
+    """Composited over a background with ambient light: the far pixel is the near pixels' average."""
+    b, near, far = cotton_tile
+    uv = cloth_model.pixel_uvs(near.resolution, near.resolution)
+    trans = np.asarray(b.brdf.transparency)
+    assert trans.max() > 0.1, "the open weave has holes"
+    for v in (elevated(90.0), elevated(50.0, 30.0), elevated(20.0, 250.0)):  # coverage: the near level's average
+        cov = far.lookup(np.array([0.5, 0.5]), (0, 0, 1), v)[3]
+        want = near.lookup(uv, (0, 0, 1), v)[..., 3].mean()
+        assert abs(cov - want) < 0.02, (cov, want)
+    sky, bg = (0.05, 0.08, 0.15), (0.6, 0.1, 0.1)
+    for l, v in ((elevated(60, 20), elevated(80, 200)), (elevated(40, 100), elevated(55, 330))):
+        want = near.shade(uv, l, v, (3.0, 3.0, 3.0), ambient=sky, background=bg).mean(axis=(0, 1))
+        got = far.shade(np.array([0.0, 0.0]), l, v, (3.0, 3.0, 3.0), ambient=sky, background=bg)
+        assert np.allclose(got, want, rtol=0.04), (got, want)

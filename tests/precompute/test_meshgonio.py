@@ -232,3 +232,108 @@ def test_batched_shortcuts_match_the_transport():
     assert np.allclose(c["secondary"] @ y, recv @ tr.table.secondary(y), rtol=1e-4)
     f = g._conserve_factor(y, "primary")
     assert f.shape == (6,) and np.all((f > 0) & (f <= 1))
+
+
+# ------------------------------------------------------------------ buried samples, final gathers
+def overlapping_bars(low=(0.0, 0.2), high=(0.1, 0.3), width=0.3):
+    """A bar along x and a bar along y whose z ranges overlap: each runs through the other."""
+    v, f = box(0, 1, 0.5 - width / 2, 0.5 + width / 2, low[0], low[1], "x")
+    v2, f2 = box(0.5 - width / 2, 0.5 + width / 2, 0, 1, high[0], high[1], "y")
+    f = f + [tuple(i + len(v) for i in t) for t in f2]
+    return MeshTile(vertices=v + v2, faces=f, period=(1.0, 1.0), name="overlapping bars")
+
+
+def sheet_through_bar():
+    """The closed bumpy sheet with a bar along x that crosses it: no holes, interpenetrating."""
+    s = sheet(12)
+    v, f = box(0, 1, 0.35, 0.65, -0.08, 0.12, "x")
+    n = len(s.vertices)
+    return MeshTile(vertices=np.concatenate([s.vertices, np.asarray(v, float)]),
+                    faces=np.concatenate([s.faces, np.asarray(f) + n]), period=(1.0, 1.0), name="sheet+bar")
+
+
+def _inside_box(p, x0, x1, y0, y1, z0, z1, tol):
+    return ((p[:, 0] > x0 + tol) & (p[:, 0] < x1 - tol) & (p[:, 1] > y0 + tol) & (p[:, 1] < y1 - tol)
+            & (p[:, 2] > z0 + tol) & (p[:, 2] < z1 - tol))
+
+
+def _outside_box(p, x0, x1, y0, y1, z0, z1, tol):
+    return ((p[:, 0] < x0 - tol) | (p[:, 0] > x1 + tol) | (p[:, 1] < y0 - tol) | (p[:, 1] > y1 + tol)
+            | (p[:, 2] < z0 - tol) | (p[:, 2] > z1 + tol))
+
+
+def test_buried_samples_are_the_ones_inside_the_other_bar():
+    g = meshgonio.MeshGonio(overlapping_bars(), GREY, bounces=1, directions=64, discretization="vertices",
+                            max_edge=0.05)
+    p = g.surface.positions.astype(np.float64)
+    tol = 0.02
+    bar_x, bar_y = (-1, 2, 0.35, 0.65, 0.0, 0.2), (0.35, 0.65, -1, 2, 0.1, 0.3)
+    inside = _inside_box(p, *bar_x, tol) | _inside_box(p, *bar_y, tol)
+    outside = _outside_box(p, *bar_x, tol) & _outside_box(p, *bar_y, tol)
+    assert inside.sum() > 20
+    assert np.all(g.buried[inside]) and not np.any(g.buried[outside])
+
+
+def test_lookups_skip_buried_samples():
+    g = meshgonio.MeshGonio(overlapping_bars(), GREY, bounces=1, directions=64, discretization="vertices",
+                            max_edge=0.05)
+    t = g.transport.table
+    tb = g.buried[t.target_texel[t.taps]]
+    some = ~tb.all(axis=1)
+    assert np.any(tb[some])  # hits on triangles that cross into the other bar
+    assert np.all(t.tap_weights[some][tb[some]] == 0)
+    assert np.allclose(t.tap_weights.sum(axis=1), t.pair_weights, rtol=1e-5)  # the weights move, not vanish
+    unburied_near = ~g.buried[t.target_texel[t.nearest]]
+    assert np.all(unburied_near[some])
+    # The hits of a view read the same way.
+    r = g.trace_view([0.3, 0.2, 0.93], meshgonio.ray_grid(g.period, 32))
+    idx, w = g._prepare(r, True)["taps"]
+    b = g.buried[idx]
+    ok = ~b.all(axis=1)
+    assert np.any(b[ok]) and np.all(w[ok][b[ok]] == 0) and np.allclose(w[ok].sum(axis=1), 1.0, atol=1e-5)
+
+
+def test_final_gather_estimates_what_the_samples_interpolate():
+    """On a smooth sheet the gather at the hits themselves agrees with the interpolated sample gathers."""
+    g = meshgonio.MeshGonio(sheet(16, normals=True), GREY, bounces=2, directions=128, discretization="vertices")
+    assert not np.any(g.buried)
+    v, l = np.array([0.3, 0.1, 0.95]), np.array([-0.6, 0.3, 0.74])
+    v, l = v / np.linalg.norm(v), l / np.linalg.norm(l)
+    r = g.trace_view(v, meshgonio.ray_grid(g.period, 32))
+    prep = g._prepare(r, True)
+    assert "gather" in prep and prep["gather"] is None  # nothing buried, no crease
+    ind, y_mean = g._indirect(l[None], [v])
+    idx, w = prep["taps"]
+    interp = np.einsum("hk,hkc->hc", w, ind[0, 0][idx])
+    fg = g._final_gather(r, prep["brdf"], prep["ndv"], np.ones(len(r.face), bool))
+    own = g._apply_gather(fg, y_mean)[:, 0]
+    assert interp.mean() > 0.01 * 0.8 / np.pi
+    assert abs(own.mean() / interp.mean() - 1) < 0.1
+    assert np.corrcoef(own[:, 0], interp[:, 0])[0, 1] > 0.8
+
+
+def test_final_gathers_at_creases_reflect_at_most_what_arrives():
+    """Albedo 1, a closed sheet with a bar through it: buried samples and crease gathers conserve energy."""
+    dset = directions.hemisphere(120)
+    views = dset.vectors
+    w = dset.fan_areas()
+    lights = directions.hemisphere(4).vectors
+    g = meshgonio.MeshGonio(sheet_through_bar(), WHITE, bounces=2, directions=64, discretization="vertices",
+                            max_edge=0.1)
+    assert np.any(g.buried)
+    runs = [meshgonio.mesh_brdf(None, None, lights, views, res=24, seed=k, gonio=g) for k in range(3)]
+    refl = np.array([(t.values[..., 0] * views[None, :, 2] * w[None]).sum(axis=1) for t in runs])
+    mean = refl.mean(axis=0)
+    err = refl.std(axis=0, ddof=1) / np.sqrt(len(runs))
+    assert np.all(mean <= 1.0 + 3 * err), (mean, err)
+    assert np.all(3 * err < 0.02), err
+    ref = meshgonio.MeshGonio(sheet_through_bar(), WHITE, bounces=2, directions=64, discretization="vertices",
+                              max_edge=0.1, final_gather="none")
+    r0 = meshgonio.mesh_brdf(None, None, lights, views, res=24, seed=0, gonio=ref)
+    assert not np.allclose(r0.values, runs[0].values)  # the crease gathers did run
+    assert np.allclose(r0.direct, runs[0].direct)
+
+
+def test_final_gather_option_is_checked():
+    with pytest.raises(InputError, match="final_gather"):
+        meshgonio.MeshGonio(plane(), GREY, bounces=1, directions=16, final_gather="everywhere")
