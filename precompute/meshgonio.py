@@ -55,6 +55,17 @@ of the dependent-test transport is in addition scaled down (never up) so
 the samples receive no more flux than was sent into the geometry
 (:meth:`MeshGonio._conserve_factor`; the discrete gather gains 1–2 % under
 grazing light).
+
+Buried samples. Overlapping plies bury surface samples inside the other
+ply (:func:`buried_samples`: most of the hemisphere meets back faces).
+Their radiance is not that of the visible surface around them, so lookups
+skip them (:func:`skip_buried`, the transport's and the view hits'), and at
+a hit on a triangle with a buried vertex — in the crease between two
+plies — the last gather is taken at the hit itself with its own rays
+(:meth:`MeshGonio._final_gather`; ``final_gather="none"`` turns it off).
+The Lambert part of a sample's gathered radiance is kept toward views its
+normal faces away from: the hits that interpolate it are seen. See
+docs/method.md, "Buried samples and crease gathers".
 """
 
 from __future__ import annotations
@@ -303,6 +314,27 @@ class TileRays:
             c = self._closed_v = bool(np.all(counts >= 2))
         return c
 
+    def _occluded(self, origins: np.ndarray, light: np.ndarray) -> np.ndarray:
+        """(R,) bool: the rays from ``origins`` toward one distant light hit the geometry.
+
+        All rays share the light's direction: :meth:`TileScene.trace_direction`
+        (the same periodic re-entries as :meth:`TileScene.trace`, float32
+        origins) on a few chunks in threads.
+        """
+        from concurrent.futures import ThreadPoolExecutor
+
+        from .raycast import default_threads
+
+        o = np.ascontiguousarray(origins, dtype=np.float32)
+        n_th = max(1, int(self.threads or default_threads()))
+        parts = [p for p in np.array_split(np.arange(len(o)), n_th) if len(p)] if len(o) >= 4096 * n_th \
+            else [np.arange(len(o))]
+        if len(parts) == 1:
+            return self.scene.trace_direction(o, light)[0]
+        with ThreadPoolExecutor(max_workers=len(parts)) as pool:
+            got = list(pool.map(lambda ix: self.scene.trace_direction(o[ix], light)[0], parts))
+        return np.concatenate(got)
+
     def _shadow(self, rays: Sequence[ViewRays], light: np.ndarray) -> list:
         """Light visibility (H,) float32 of the hits of several views (one trace call)."""
         starts, keep = [], []
@@ -314,7 +346,7 @@ class TileRays:
         out = []
         if len(o):
             o[:, :2] = np.mod(o[:, :2], self.period)
-            blocked = self.scene.trace(o, np.broadcast_to(light, o.shape), threads=self.threads).hit
+            blocked = self._occluded(o, light)
         else:
             blocked = np.zeros(0, bool)
         k = 0
@@ -363,13 +395,18 @@ class MeshGonio(TileRays):
     threads : int, optional
     table : LookupTable, optional
         A prepared lookup table of ``surface`` (skips its visibility).
+    final_gather : {"crease", "none"}
+        Take the last gather at the hits on triangles with a buried vertex
+        themselves (module notes: buried samples), or interpolate it
+        everywhere.
     progress : callable, optional
         For the set-up (surface visibility).
     """
 
     def __init__(self, mesh, brdf, *, surface=None, bounces: int = 2, directions=DEFAULT_DIRECTIONS,
                  discretization: str = "atlas", resolution: int = 64, max_edge: Optional[float] = None,
-                 shadows="rays", threads: Optional[int] = None, table=None, progress: Progress = None):
+                 shadows="rays", threads: Optional[int] = None, table=None, final_gather: str = "crease",
+                 progress: Progress = None):
         if isinstance(bounces, bool) or not isinstance(bounces, (int, np.integer)) or bounces < 0:
             raise InputError(f"bounces must be a whole number >= 0, got {bounces!r}")
         if surface is None and (bounces > 0 or isinstance(brdf, MicroBRDF)):
@@ -380,8 +417,12 @@ class MeshGonio(TileRays):
         if isinstance(shadows, str) and shadows != "rays":
             raise InputError(f"shadows must be 'rays' or fitted shadow fractions, got {shadows!r}")
         self.shadows = shadows
+        if final_gather not in ("crease", "none"):
+            raise InputError(f"final_gather must be 'crease' or 'none', got {final_gather!r}")
+        self.final_gather = final_gather
         self.surface = surface
         self.transport = None
+        self.buried = None
         self.sample_brdf, self._hit_params = self._materials(brdf)
         if self.bounces > 0:
             self.transport = self._make_transport(directions, table, progress)
@@ -417,17 +458,22 @@ class MeshGonio(TileRays):
     def _make_transport(self, directions, table, progress):
         from . import directions as dirmod
         from . import meshvis
-        from .transport import Transport
+        from .transport import Transport, solid_angles
 
         #: The surface visibility the lookup table was built from (None when a table was given).
         self.visibility = None
+        #: Solid angle of each direction of the table (for the final gathers at hits).
+        self._omega = None
         if table is None:
             dset = dirmod.make(int(directions)) if isinstance(directions, (int, np.integer)) else directions
             vis = meshvis.surface_visibility(self.surface, dset, threads=self.threads, scene=self.scene,
                                              progress=progress)
             table = meshvis.surface_lookup(self.surface, vis)
             self.visibility = vis
-        return Transport(table, self.sample_brdf)
+            self._omega = solid_angles(vis)
+        #: (T,) bool samples buried in other geometry (module notes: buried samples).
+        self.buried = buried_samples(table)
+        return Transport(skip_buried(table, self.buried), self.sample_brdf)
 
     def sample_light_visibility(self, light: np.ndarray) -> np.ndarray:
         """(T,) float32 visibility of the light from each surface sample (for the transport)."""
@@ -458,6 +504,15 @@ class MeshGonio(TileRays):
         -------
         (V,B,T,3) float32
         """
+        return self._indirect(lights, views)[0]
+
+    def _indirect(self, lights: np.ndarray, views):
+        """:meth:`indirect` and the (T,B,3) float32 radiance the samples send (the final gathers' input).
+
+        The second result is, per sample, the mean over its radiance entries
+        of all bounces (each scaled by its conservation factor): what a
+        final gather at a hit (:meth:`_final_gather`) reads.
+        """
         tr = self.transport
         t = tr.table
         b = tr.brdf
@@ -483,15 +538,34 @@ class MeshGonio(TileRays):
                 y = y + blocks.scatter(zs)
             y_sum += y * self._conserve_factor(y, "primary")
         z = _primary(t, y_sum)
+        y_mean = self._sample_mean(y_sum).reshape(-1, n_l, 3)
         lam = blocks.pair_sum(z).reshape(-1, n_l, 3) * alb  # (T,B,3), the same toward every view
         vv = np.asarray(views, dtype=np.float32).reshape(-1, 3)
         spec = blocks.gather(z, vv) if b.has_specular else None  # (T,V,3B)
         out = np.empty((len(vv), n_l, t.n_texels, 3), np.float32)
         for j, v in enumerate(vv):
-            g = lam if spec is None else lam + spec[:, j].reshape(-1, n_l, 3)
-            g = np.where((t.normals @ v > 0)[:, None, None], g, 0.0)
+            # The Lambert part is the same toward every direction: it is kept even where a
+            # sample's normal faces away from v, for the hits that interpolate it are seen.
+            g = lam if spec is None else \
+                lam + np.where((t.normals @ v > 0)[:, None, None], spec[:, j].reshape(-1, n_l, 3), 0.0)
             out[j] = np.asarray(t.filled(g.reshape(t.n_texels, -1)), np.float32).reshape(-1, n_l, 3) \
                 .transpose(1, 0, 2)
+        return out, y_mean
+
+    def _sample_mean(self, y: np.ndarray) -> np.ndarray:
+        """(T,C) float32 mean of each sample's radiance entries (0 for samples nothing reads)."""
+        t = self.transport.table
+        c = self.__dict__.get("_mean_data")
+        if c is None:
+            order = np.argsort(t.target_texel, kind="stable")
+            cnt = np.bincount(t.target_texel, minlength=t.n_texels)
+            has = np.flatnonzero(cnt)
+            starts = (np.cumsum(cnt) - cnt)[has]
+            c = self._mean_data = (order, has, starts, (1.0 / cnt[has]).astype(np.float32))
+        order, has, starts, inv = c
+        out = np.zeros((t.n_texels, y.shape[1]), np.float32)
+        if len(has):
+            out[has] = np.add.reduceat(y[order], starts, axis=0) * inv[:, None]
         return out
 
     def _reflect_light(self, l: np.ndarray, e_q: np.ndarray) -> np.ndarray:
@@ -580,10 +654,93 @@ class MeshGonio(TileRays):
         prep = {"brdf": b, "ndv": r.normal @ r.view}
         if use_tr:
             idx, w = self.surface.locate(r.face, r.barycentric)
-            w = np.asarray(w, dtype=np.float32).reshape(len(r.face), -1)
+            idx = np.asarray(idx).reshape(len(r.face), -1)
+            w = _unburied_weights(np.asarray(w, dtype=np.float32).reshape(len(r.face), -1), self.buried[idx])
             w[r.flipped] = 0.0  # indirect light reaches only the side the normals point to
-            prep["taps"] = (np.asarray(idx).reshape(len(r.face), -1), w)
+            prep["taps"] = (idx, w)
+            if self.final_gather == "crease":
+                prep["gather"] = self._final_gather(r, b, prep["ndv"], self.buried[idx].any(axis=1) & ~r.flipped)
         return prep
+
+    def _final_gather(self, r: ViewRays, b, ndv: np.ndarray, which: np.ndarray):
+        """Final gathers at some hits: the hits' own rays along the table's directions.
+
+        At a hit on a triangle that crosses into another ply (a buried
+        vertex, :func:`buried_samples`) the vertices' radiance does not
+        interpolate to the hit's: the hit sits in the crease, next to the
+        other ply, which the remaining vertices see far less of. There the
+        last gather L(h, v) = Σ_j f(h, d_j → v) w_j(h) Ȳ(S_j(h)) is taken at
+        the hit itself (the Method of Dependent Tests' final step with the
+        eye's point's own rays, thesis 6.2.2): w_j = ω_j ⟨n_h, d_j⟩⁺
+        normalized to Σ_j w_j = π over the shading normal's hemisphere,
+        rays below the triangle's plane dark (as a renderer's cosine
+        samples under the geometric surface), back-face hits dark, and
+        Ȳ the radiance the samples around each ray's hit send
+        (:meth:`_sample_mean`, read with the buried samples skipped) — exact
+        for Lambert; a specular neighbour's radiance is averaged over its
+        stored directions.
+
+        Returns
+        -------
+        dict or None
+            ``hits`` (G,) positions among the hits, and the gathers as
+            sparse rows: ``cols`` (nnz,) samples, ``vals`` (nnz,3) float32
+            weights (BRDF × w_j × interpolation), sorted by row; ``filled``
+            the rows that have entries and ``starts`` where they begin.
+        """
+        from .meshvis import MAX_REENTRIES
+        from .raycast import default_threads
+
+        hs = np.flatnonzero(which)
+        if len(hs) == 0:
+            return None
+        t = self.transport.table
+        d = np.asarray(t.directions, dtype=np.float64)
+        n_dir, n_t = len(d), t.n_texels
+        omega = self._omega if self._omega is not None else np.full(n_dir, 4 * np.pi / n_dir)
+        n, gn = r.normal[hs], r.geo_normal[hs]
+        cos = n @ d.T  # (G,N)
+        w = omega[None, :] * np.clip(cos, 0.0, None)
+        tot = w.sum(axis=1)
+        w *= np.where(tot > 0, np.pi / np.where(tot > 0, tot, 1.0), 0.0)[:, None]
+        gi, dj = np.nonzero((cos > 0) & (gn @ d.T > 0))
+        o = r.position[hs][gi] + self.eps * gn[gi]
+        o[:, :2] = np.mod(o[:, :2], self.period)
+        n_th = max(1, int(self.threads or default_threads()))
+        hits = self.scene.trace(o, d[dj], max_reentries=MAX_REENTRIES, threads=self.threads,
+                                chunk=max(4096, -(-len(o) // n_th)))
+        front = hits.hit.copy()
+        front[front] = np.einsum("rc,rc->r", d[dj][front], self.face_normals[hits.face[front]]) < 0
+        gi, dj = gi[front], dj[front]
+        taps, tw = self.surface.locate(hits.face[front], hits.barycentric[front])
+        taps = np.asarray(taps).reshape(len(gi), -1)
+        unread = self.__dict__.get("_unread")
+        if unread is None:
+            unread = self._unread = self.buried | (np.bincount(t.target_texel, minlength=n_t) == 0)
+        tw = _unburied_weights(np.asarray(tw, np.float32).reshape(len(gi), -1), unread[taps])
+        # Micro BRDF of the hit toward the viewer for each ray, times w_j.
+        h = hs[gi]
+        f = (b.albedo[h] / np.pi).astype(np.float64)
+        if b.has_specular:
+            lobe = lobe_from_cosines(cos[gi, dj], ndv[h], d[dj] @ r.view, b.exponent[h], b.blinn[h])
+            f = f + (b.specular[h] * lobe)[:, None]
+        f *= w[gi, dj][:, None]
+        key = (gi[:, None] * n_t + taps).reshape(-1)
+        uniq, inv = np.unique(key, return_inverse=True)
+        vals = np.stack([np.bincount(inv, weights=(f[:, c:c + 1] * tw).reshape(-1), minlength=len(uniq))
+                         for c in range(3)], axis=1).astype(np.float32)
+        rows = uniq // n_t
+        filled = np.unique(rows)  # gathers whose rays all escaped or met back faces stay 0
+        return {"hits": hs, "filled": filled, "starts": np.searchsorted(rows, filled),
+                "cols": (uniq % n_t).astype(np.int64), "vals": vals}
+
+    @staticmethod
+    def _apply_gather(fg: dict, y_mean: np.ndarray) -> np.ndarray:
+        """(G,B,3) float32 final gathers of :meth:`_final_gather` for the radiance (T,B,3)."""
+        out = np.zeros((len(fg["hits"]),) + y_mean.shape[1:], np.float32)
+        if len(fg["cols"]):
+            out[fg["filled"]] = np.add.reduceat(y_mean[fg["cols"]] * fg["vals"][:, None, :], fg["starts"], axis=0)
+        return out
 
     def _direct(self, r: ViewRays, prep: dict, light: np.ndarray, shadow: np.ndarray,
                 scale: float = 1.0) -> np.ndarray:
@@ -623,7 +780,10 @@ class MeshGonio(TileRays):
         prep = [self._prepare(r, use_tr) for r in rays]
         for a in range(0, len(ls), max(1, int(batch))):
             group = ls[a:a + max(1, int(batch))]
-            ind = self.indirect(group, [r.view for r in rays]) if use_tr else None
+            ind, y_mean = self._indirect(group, [r.view for r in rays]) if use_tr else (None, None)
+            fgs = [None] * len(rays)
+            if ind is not None:
+                fgs = [None if p.get("gather") is None else self._apply_gather(p["gather"], y_mean) for p in prep]
             for i, l in enumerate(group):
                 shadows = self._shadow(rays, l)
                 scale = self.flux_scale(l)
@@ -636,7 +796,10 @@ class MeshGonio(TileRays):
                     if ind is not None:
                         idx, w = prep[k]["taps"]
                         t = np.zeros(shape, np.float32)
-                        t[r.hit] = dh + np.einsum("hk,hkc->hc", w, ind[k, i][idx])
+                        ih = np.einsum("hk,hkc->hc", w, ind[k, i][idx])
+                        if fgs[k] is not None:
+                            ih[prep[k]["gather"]["hits"]] = fgs[k][:, i]
+                        t[r.hit] = dh + ih
                     else:
                         t = d.copy()
                     out.append((d, t))
@@ -771,6 +934,64 @@ def _primary(table, y: np.ndarray) -> np.ndarray:
         g *= tw[:, j:j + 1]
         out += g
     return out.astype(np.float32, copy=False)
+
+
+#: A sample is buried when more than this share of its cosine-weighted hemisphere
+#: meets the back of triangles (it lies inside another ply or yarn).
+BURIED_SHARE = 0.5
+
+
+def buried_samples(table) -> np.ndarray:
+    """(T,) bool: samples whose rays mostly run inside the geometry (inside another ply or yarn).
+
+    A traced ray that neither escaped nor is an active pair met the back of
+    a triangle (:func:`precompute.meshvis.back_face_hits`); a sample whose
+    hemisphere is mostly such rays is not on the visible surface, and its
+    radiance (computed from a dark, blocked hemisphere) is not the
+    radiance of the surface around it.
+    """
+    n, t = table.weights.shape
+    w = table.weights.astype(np.float64)
+    lit = np.where(table.escaped, w, 0.0).sum(axis=0)
+    lit += np.bincount(table.pair_texel, weights=table.pair_weights.astype(np.float64), minlength=t)
+    total = w.sum(axis=0)
+    return (total > 0) & (total - lit > BURIED_SHARE * total)
+
+
+def _unburied_weights(w: np.ndarray, buried: np.ndarray) -> np.ndarray:
+    """Interpolation weights (R,k) with the buried taps dropped and the rest rescaled to the same sum.
+
+    Rows whose taps are all buried keep their weights.
+    """
+    keep = np.where(buried, 0.0, w).astype(w.dtype)
+    s_old, s_new = w.sum(axis=1), keep.sum(axis=1)
+    ok = s_new > 1e-6 * np.maximum(s_old, 1e-30)
+    scale = np.where(ok, s_old / np.where(ok, s_new, 1.0), 1.0).astype(w.dtype)
+    return np.where(ok[:, None], keep * scale[:, None], w)
+
+
+def skip_buried(table, buried: np.ndarray):
+    """A copy of a lookup table whose lookups do not read buried samples.
+
+    A hit on a triangle that crosses into another ply interpolates its
+    vertices; those inside the other ply carry no radiance of the visible
+    surface, so their share of the primary lookups goes to the other taps,
+    and a secondary (nearest) lookup of a buried sample reads the heaviest
+    unburied tap instead. Hits whose taps are all buried are left as they
+    are. The table's total weights (Σ_i w_i = π) are unchanged.
+    """
+    from dataclasses import replace
+
+    if not np.any(buried) or len(table.pairs) == 0:
+        return table
+    tb = buried[table.target_texel[table.taps]]  # (M,k)
+    tw = _unburied_weights(table.tap_weights, tb)
+    near = table.nearest
+    bad = buried[table.target_texel[near]]
+    alt = np.argmax(np.where(tb, -1.0, tw), axis=1)
+    swap = bad & ~tb[np.arange(len(tb)), alt]
+    near = np.where(swap, table.taps[np.arange(len(tb)), alt], near)
+    return replace(table, tap_weights=tw.astype(np.float32), nearest=near)
 
 
 def _padded(order: np.ndarray, offsets: np.ndarray, counts: np.ndarray, width: int, pad: int) -> np.ndarray:
@@ -928,7 +1149,7 @@ def mesh_brdf(
     progress : callable, optional
     **engine
         Passed to :class:`MeshGonio` (``directions``, ``discretization``,
-        ``resolution``, ``max_edge``, ``shadows``, ``threads``, ``table``).
+        ``resolution``, ``max_edge``, ``shadows``, ``threads``, ``table``, ``final_gather``).
 
     Returns
     -------
