@@ -5,7 +5,9 @@ BRDF Level) and two outputs: target EEVEE (the Per-Light output where Blender ha
 per-light nodes, else the Key Light output) and target CYCLES (always Key
 Light: Cycles renders the per-light nodes black). The Key inputs are driven
 by the key light (``Scene.loomlight.key_light``, else the first sun): its
-world Z axis, position, colour × strength; Ambient is driven by the world's
+world Z axis, position, colour × strength × its irradiance per watt
+(:data:`KEY_IRRADIANCE_PER_WATT`, measured in ``docs/blender-light-units.md``),
+a spot's cone; Ambient is driven by the world's
 Background colour × strength. With the distance blend on, a BRDF Level
 group is mixed in with the distance to the camera (``addon/lod.py``).
 
@@ -18,6 +20,8 @@ Rebuilding a material of the same name reuses it (objects keep it).
 
 No ``from __future__ import annotations``: operator annotations are read by Blender.
 """
+
+import math
 
 import bpy
 
@@ -231,16 +235,34 @@ def _driver(socket, index, expression, variables):
     return fc
 
 
+#: Irradiance per watt of a Blender light at unit distance, facing it, as Cycles renders it (measured,
+#: ``docs/blender-light-units.md``; sun: its strength is the irradiance). The Key Color driver multiplies
+#: colour × power by it; the node group applies 1/d², the spot cone and the area light's cosine.
+KEY_IRRADIANCE_PER_WATT = {'SUN': 1.0, 'POINT': 1.0 / (4.0 * math.pi), 'SPOT': 1.0 / (4.0 * math.pi),
+                           'AREA': 1.0 / math.pi}
+
+
 def _drive_key_light(node, light) -> None:
     if light is None:
         return
+    kind = light.data.type
+    k = KEY_IRRADIANCE_PER_WATT.get(kind, KEY_IRRADIANCE_PER_WATT['POINT'])
     # RNA paths index matrix_world as [column][row]: [2] is the Z axis, [3] the translation.
     for i in range(3):
         _driver(node.inputs["Key Direction"], i, "z", [("z", 'OBJECT', light, f"matrix_world[2][{i}]")])
         _driver(node.inputs["Key Position"], i, "p", [("p", 'OBJECT', light, f"matrix_world[3][{i}]")])
-        _driver(node.inputs["Key Color"], i, "c * e",
+        _driver(node.inputs["Key Color"], i, "c * e" if kind == 'SUN' else f"c * e * {k!r}",
                 [("c", 'LIGHT', light.data, f"color[{i}]"), ("e", 'LIGHT', light.data, "energy")])
-    node.inputs["Key Is Sun"].default_value = 1.0 if light.data.type == 'SUN' else 0.0
+    node.inputs["Key Is Sun"].default_value = 1.0 if kind == 'SUN' else 0.0
+    if "Key Spot Cos" in node.inputs:
+        if kind == 'SPOT':
+            _driver(node.inputs["Key Spot Cos"], -1, "cos(s / 2)", [("s", 'LIGHT', light.data, "spot_size")])
+            _driver(node.inputs["Key Spot Smooth"], -1, "(1 - cos(s / 2)) * b",
+                    [("s", 'LIGHT', light.data, "spot_size"), ("b", 'LIGHT', light.data, "spot_blend")])
+        else:
+            node.inputs["Key Spot Cos"].default_value = -2.0
+            node.inputs["Key Spot Smooth"].default_value = 0.0
+        node.inputs["Key Emitter Cosine"].default_value = 1.0 if kind == 'AREA' else 0.0
 
 
 def _drive_ambient(node, scene) -> None:

@@ -139,15 +139,42 @@ class Graph:
         return n.outputs[0]
 
 
+#: Key inputs for local key lights (spot cone, area emission cosine), made by :func:`light_sockets` and
+#: added by :func:`key_light_terms` to groups that build their own interface: (name, type, default, description).
+KEY_LOCAL_SOCKETS = (
+    ("Key Spot Cos", 'NodeSocketFloat', -2.0, "Spot key light: cos(spot size / 2) (-2: no cone)"),
+    ("Key Spot Smooth", 'NodeSocketFloat', 0.0, "Spot key light: (1 - cos(spot size / 2)) x blend"),
+    ("Key Emitter Cosine", 'NodeSocketFloat', 0.0, "1: an area key light (emits with the cosine to its axis)"),
+)
+
+
 def key_light_terms(g: "Graph", gi, geo):
-    """Direction toward the key light and its irradiance colour (sun: colour × strength; point: /(4π² d²))."""
+    """Direction toward the key light and its irradiance colour on a surface facing it (no receiver cosine).
+
+    Blender's conventions as Cycles renders them (measured, ``docs/blender-light-units.md``): a sun
+    of strength S gives E = S; a point or spot light of power P gives E = P / (4π d²), inside a spot's
+    cone ``smoothstep((cos θ − cos(size/2)) / ((1 − cos(size/2)) · blend))``; a small area light
+    E = P · cos θ_e / (π d²) (θ_e from its axis). The materials' drivers put colour × power × the
+    per-watt constant (1/(4π), 1/π, 1 for a sun) into Key Color, so the nodes apply only the
+    geometry: 1/d², the cone, the emission cosine (``cloth_model.local_light`` is the CPU twin).
+    """
+    tree = g.tree
+    for name, stype, default, desc in KEY_LOCAL_SOCKETS:
+        if name not in gi.outputs:
+            new_socket(tree, name, 'INPUT', stype, default, description=desc)
     is_sun = gi.outputs["Key Is Sun"]
-    l_sun = g.normalize(gi.outputs["Key Direction"])
+    axis = g.normalize(gi.outputs["Key Direction"])
     to_pt = g.vmath('SUBTRACT', gi.outputs["Key Position"], geo.outputs["Position"])
     l_pt = g.normalize(to_pt)
-    l_key = g.normalize(g.vadd(l_pt, g.scale(g.vmath('SUBTRACT', l_sun, l_pt), is_sun)))
+    l_key = g.normalize(g.vadd(l_pt, g.scale(g.vmath('SUBTRACT', axis, l_pt), is_sun)))
     d2 = g.maximum(g.dot(to_pt, to_pt), 1e-8)
-    fall = g.mix(g.div(1.0 / (4 * math.pi * math.pi), d2), 1.0, is_sun)
+    # Spot lights and area lights emit along their −Z axis: cos θ_e = (−l_pt)·(−Z) = l_pt·Z.
+    cos_e = g.dot(l_pt, axis)
+    t = g.math('DIVIDE', g.sub(cos_e, gi.outputs["Key Spot Cos"]),
+               g.maximum(gi.outputs["Key Spot Smooth"], 1e-6), clamp=True)
+    cone = g.mul(g.mul(t, t), g.math('MULTIPLY_ADD', t, -2.0, 3.0))  # smoothstep
+    emit = g.mix(1.0, g.maximum(cos_e, 0.0), gi.outputs["Key Emitter Cosine"])
+    fall = g.mix(g.div(g.mul(cone, emit), d2), 1.0, is_sun)
     return l_key, g.scale(gi.outputs["Key Color"], fall)
 
 
@@ -181,7 +208,9 @@ def per_light_terms(g: "Graph", normal):
     light's own direction as normal, gives the falloff alone (EEVEE's Factor
     softens the cosine at grazing angles, so callers compute the cosine
     themselves); Light Info colour and power (a sun of strength S has
-    Power = S/π, so E = π · Power · Color); Shadow Raycast the scene's shadows.
+    Power = S/π, a point light of P W Power = P/(4π²) with falloff 1/d², so
+    E = π · Power · Color · falloff is S, resp. P/(4π d²), as in Cycles:
+    ``docs/blender-light-units.md``); Shadow Raycast the scene's shadows.
     """
     le = g.node("ShaderNodeLightEvaluation", label="Light Evaluation")
     g.feed(le.inputs["Normal"], normal)
@@ -214,7 +243,10 @@ def light_sockets(tree) -> None:
     new_socket(tree, "Key Direction", 'INPUT', 'NodeSocketVector', (0.0, 0.0, 1.0), description="Toward a sun key light")
     new_socket(tree, "Key Position", 'INPUT', 'NodeSocketVector', (0.0, 0.0, 10.0), description="Position of a point key light")
     new_socket(tree, "Key Is Sun", 'INPUT', 'NodeSocketFloat', 1.0, 0.0, 1.0, "1: Key Direction, 0: Key Position")
-    new_socket(tree, "Key Color", 'INPUT', 'NodeSocketColor', (1.0, 1.0, 1.0, 1.0), description="Key light colour × strength")
+    new_socket(tree, "Key Color", 'INPUT', 'NodeSocketColor', (1.0, 1.0, 1.0, 1.0),
+               description="Key light colour × strength (sun) or × power × 1/(4π) (point, spot) or 1/π (area)")
+    for name, stype, default, desc in KEY_LOCAL_SOCKETS:
+        new_socket(tree, name, 'INPUT', stype, default, description=desc)
 
 
 def new_socket(tree, name: str, in_out: str, socket_type: str, default=None, min_value=None, max_value=None,

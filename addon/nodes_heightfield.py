@@ -20,8 +20,9 @@ Per-Light (Blender 5.x only)
     per-light radiance goes into Light Accumulation (EEVEE only).
 Key Light
     The same model for one light given by the Key inputs (direction or
-    position, colour × strength), as an emission: the fallback for Blender
-    without the per-light nodes and for Cycles.
+    position, colour × power × irradiance per watt, spot cone, area
+    cosine: ``nodes_common.key_light_terms``), as an emission: the fallback
+    for Blender without the per-light nodes and for Cycles.
 Both add ``Ambient × albedo`` (ambient light from the world).
 """
 
