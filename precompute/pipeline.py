@@ -158,6 +158,25 @@ def _lights(settings) -> np.ndarray:
     return l / np.linalg.norm(l, axis=1, keepdims=True)
 
 
+def _stages(progress: Progress, plan, wanted, always=()):
+    """``stage(name)``: a progress callback for stage ``name`` over its share of the whole job.
+
+    ``plan`` lists (stage, rough cost) in order; stages neither ``wanted``
+    nor in ``always`` are left out and the others share [0, 1] by cost.
+    """
+    plan = [(k, w) for k, w in plan if k in wanted or k in always]
+    total_w = sum(w for _, w in plan)
+    spans, acc = {}, 0.0
+    for k, w in plan:
+        spans[k] = (acc / total_w, (acc + w) / total_w)
+        acc += w
+
+    def stage(name):
+        return scaled(progress, *spans[name])
+
+    return stage
+
+
 def run_job(job: BakeJob, out, *, force: bool = False, progress: Progress = None,
             max_memory: Optional[float] = None, threads: Optional[int] = None) -> Path:
     """Bake ``job`` into the bundle ``out`` (see the module docstring).
@@ -209,15 +228,7 @@ def run_job(job: BakeJob, out, *, force: bool = False, progress: Progress = None
     plan = [("visibility", 0.3), ("shadow_ellipses", 0.05), ("curvature_ellipses", 0.1),
             ("illumination", 0.15), ("brdf", 0.35), ("write", 0.05)]
     plan.insert(-1, ("scatter_regions", 0.1))
-    plan = [(k, w) for k, w in plan if k in wanted or k in ("visibility", "write")]
-    total_w = sum(w for _, w in plan)
-    spans, acc = {}, 0.0
-    for k, w in plan:
-        spans[k] = (acc / total_w, (acc + w) / total_w)
-        acc += w
-
-    def stage(name):
-        return scaled(progress, *spans[name])
+    stage = _stages(progress, plan, wanted, always=("visibility", "write"))
 
     report(progress, 0.0, "starting")
 
@@ -592,15 +603,7 @@ def run_mesh_job(job: MeshBakeJob, out, *, force: bool = False, progress: Progre
     timings["directions"] = time.perf_counter() - t0
     wanted = set(job.products)
     plan = [("setup", 0.25), ("brdf", 0.3), ("btf", 0.4), ("write", 0.05)]
-    plan = [(k, w) for k, w in plan if k in wanted or k in ("setup", "write")]
-    total_w = sum(w for _, w in plan)
-    spans, acc = {}, 0.0
-    for k, w in plan:
-        spans[k] = (acc / total_w, (acc + w) / total_w)
-        acc += w
-
-    def stage(name):
-        return scaled(progress, *spans[name])
+    stage = _stages(progress, plan, wanted, always=("setup", "write"))
 
     report(progress, 0.0, "starting")
     t0 = time.perf_counter()
