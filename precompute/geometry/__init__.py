@@ -1,5 +1,10 @@
 """Textile micro geometry: periodic tiles the light transport runs on (thesis chapter 3).
 
-:mod:`.heightfields` makes heightfield tiles (weaves, corduroy, pleated knit,
-test surfaces, images). Mesh tiles of yarns and knit stitches will live beside it.
+:mod:`.tile` holds the shared data model (yarn curves, strands, meshes);
+:mod:`.yarn` sweeps plies and fibres along yarn centrelines and makes tube
+meshes; :mod:`.weave` and :mod:`.knit` build woven and weft-knitted tiles;
+:mod:`.implicit` meshes them as an implicit surface instead; :mod:`.rasterize`
+turns any tile into a heightfield; :mod:`.heightfields` makes heightfield
+tiles directly (weaves, corduroy, pleated knit, test surfaces, images);
+:mod:`.checks` measures periodicity, watertightness and yarn clearance.
 """
