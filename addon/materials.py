@@ -9,7 +9,8 @@ world Z axis, position, colour × strength × its irradiance per watt
 (:data:`KEY_IRRADIANCE_PER_WATT`, measured in ``docs/blender-light-units.md``),
 a spot's cone; Ambient is driven by the world's
 Background colour × strength. With the distance blend on, a BRDF Level
-group is mixed in with the distance to the camera (``addon/lod.py``).
+group (the bundle's BRDF table drawn as a BTF of 1×1 images, azimuths
+kept) is mixed in with the distance to the camera (``addon/lod.py``).
 
 A bundle with a ``btf`` product (a mesh tile, thesis 7.4.2) gets the BTF
 Cloth material (``addon/nodes_btf.py``): blended, with transparent shadows,
@@ -134,7 +135,7 @@ def build_btf_material(b, scene, *, name=None, interpolation='Linear', key_light
     from ..precompute import cloth_model
 
     model = cloth_model.BTFCloth.from_bundle(b, grid)  # checks everything before data-blocks change
-    far_model = lod.mesh_level_model(b, (model.grid_lights, model.grid_views)) if opts["use_lod"] else None
+    far_model = lod.level_model(b, (model.grid_lights, model.grid_views)) if opts["use_lod"] else None
     key_light = key_light if key_light is not None else default_key_light(scene)
     image, model = bundles.btf_image(b, model=model)
     try:
@@ -155,14 +156,14 @@ def build_btf_material(b, scene, *, name=None, interpolation='Linear', key_light
 def build_brdf_material(b, scene, *, name=None, key_light=None):
     """The plain BRDF-level material of bundle ``b`` (for distant objects)."""
     b.brdf  # noqa: B018 - checks the product before anything changes
-    model = lod.mesh_level_model(b, lod.current_grids(b)) if b.is_mesh else None  # mesh tile: BTF grids, holes
+    model = lod.level_model(b, lod.current_grids(b) if b.is_mesh else None)  # mesh tile: BTF grids, holes
     key_light = key_light if key_light is not None else default_key_light(scene)
     group = lod.build(b, model=model)
     opts = dict(_settings(scene), use_lod=False)
 
     def fill(mat):
         _fill(mat, group, None, scene, key_light, opts)
-        if model is not None:
+        if b.is_mesh:
             nodes_btf.configure_material(mat)
 
     return _material(name or material_name(b.name, 'BRDF'), 'BRDF', lod.BUILDER, b, scene, key_light, fill)

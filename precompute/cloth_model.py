@@ -31,13 +31,14 @@ Heightfield cloth (thesis 6.3, 6.5), per pixel with garment UV ``uv``:
   for a distant light of irradiance E (RGB; a Blender sun of strength S and
   colour C has E = S·C; point, spot and area lights: :func:`local_light`).
 
-BRDF level (thesis 6.1, 6.5: the same bundle for distant objects): for a
-heightfield bundle the BRDF table averaged over azimuths into an isotropic
-table ``F(cos θ_l, cos θ_v)`` on an S×S grid (texel centres at (i+½)/S,
-bilinear, clamped), ``L = tint · (E · F · max(l_z, 0) + ambient · mean
-albedo)``; for a mesh bundle (BTF cloth) the table as a BTF of 1×1 images
-on the BTF's light and view grids (:meth:`BTFCloth.from_brdf`), so the far
-level is the tile average of the near one, holes included.
+BRDF level (thesis 6.1, 6.5: the same bundle for distant objects): the
+bundle's BRDF table as a BTF of 1×1 images (:meth:`BTFCloth.from_brdf`),
+shaded like BTF cloth (16 taps on regular light × view grids in the tangent
+frame, so the azimuths are kept). For a mesh bundle the table is resampled
+like the near level's BTF, on its grids, so the far level is the tile
+average of the near one, holes included; for a heightfield bundle
+(transparency 0) the grid nodes are fitted so the taps give back the table
+exactly at its stored directions (``exact=True``, :func:`exact_grid_weights`).
 """
 
 from __future__ import annotations
@@ -55,8 +56,6 @@ DEFAULT_SOFTNESS = 0.05
 #: tile-averaged direct term keeps following the cosine down to the horizon (it is ~0.9 · l_z · albedo/π
 #: above 10° on the test weaves; without the factor the ellipses leave half the texels lit at l_z → 0).
 HORIZON_WIDTH = 0.15
-#: Side of the isotropic BRDF-level table.
-LOD_TABLE_SIZE = 8
 INTERPOLATIONS = ("closest", "linear")
 
 
@@ -319,32 +318,6 @@ def local_light(kind: str, power: float, color, position, axis, points, *, spot_
     return l, fall[..., None] * col
 
 
-# ------------------------------------------------------------------ BRDF level
-def brdf_lod_table(table, size: int = LOD_TABLE_SIZE, width: float = 0.15) -> np.ndarray:
-    """Azimuth-averaged BRDF table → (S,S,3) float32, row = cos θ_l bin, column = cos θ_v bin.
-
-    Gaussian-weighted average (in cos θ, width ``width``) of the bundle's
-    BRDF samples (``Bundle.brdf``: lights (L,3), views (V,3), values (L,V,3)).
-    """
-    cl = np.clip(np.asarray(table.lights)[:, 2], 0, 1)
-    cv = np.clip(np.asarray(table.views)[:, 2], 0, 1)
-    grid = (np.arange(size) + 0.5) / size
-    kl = np.exp(-((cl[None, :] - grid[:, None]) / width) ** 2)  # (S,L)
-    kv = np.exp(-((cv[None, :] - grid[:, None]) / width) ** 2)  # (S,V)
-    num = np.einsum("il,jv,lvc->ijc", kl, kv, np.asarray(table.values, dtype=np.float64))
-    den = np.einsum("il,jv->ij", kl, kv)[..., None]
-    return (num / np.maximum(den, 1e-30)).astype(np.float32)
-
-
-def shade_brdf_level(lod: np.ndarray, light, view, irradiance=(1.0, 1.0, 1.0), *, tint=(1.0, 1.0, 1.0),
-                     ambient=(0.0, 0.0, 0.0), albedo=(0.0, 0.0, 0.0)) -> np.ndarray:
-    """Radiance (3,) of the BRDF-level material for a light and view in the tangent frame."""
-    l, v = _unit(light), _unit(view)
-    f = sample_extend(np.asarray(lod, dtype=np.float64), np.array([max(v[2], 0.0), max(l[2], 0.0)]))
-    e = np.asarray(irradiance, dtype=np.float64)
-    return np.asarray(tint, dtype=np.float64) * (e * f * max(l[2], 0.0) + np.asarray(ambient) * np.asarray(albedo))
-
-
 # ------------------------------------------------------------------ display
 def to_srgb(linear) -> np.ndarray:
     """Linear Rec.709 → sRGB-encoded values in [0, 1] (Blender's "Standard" view transform)."""
@@ -420,6 +393,37 @@ def grid_taps(d, g: int):
     return idx, w
 
 
+#: Weight of ``|x|²`` against the gradient energy in :func:`exact_grid_weights` (only makes the form definite).
+EXACT_FIT_RIDGE = 1e-8
+
+
+def exact_grid_weights(directions, g: int) -> np.ndarray:
+    """(G², N) float64 A: node values ``A @ y`` whose bilinear taps give back ``y`` at the N ``directions``.
+
+    Of all node values x with ``Σ_k w_k(d_i) x_{idx_k(d_i)} = y_i`` (the taps of
+    :func:`grid_taps`) for every stored direction d_i, the one of least
+    gradient energy over the grid (squared differences of neighbouring nodes,
+    plus :data:`EXACT_FIT_RIDGE` · |x|²): ``x = Q⁻¹ Wᵀ (W Q⁻¹ Wᵀ)⁻¹ y``. A
+    membrane through the samples: exact at the stored directions, smooth and
+    without wild overshoot between them, constant for constant data. Needs
+    G² ≥ N and distinct directions (an ill-posed system is solved in the
+    least-squares sense).
+    """
+    d = np.asarray(directions, dtype=np.float64)
+    n, m = len(d), g * g
+    idx, w = grid_taps(d, g)
+    W = np.zeros((n, m))
+    np.add.at(W, (np.repeat(np.arange(n), 4), idx.ravel()), w.ravel())
+    k = np.arange(m).reshape(g, g)
+    pairs = np.concatenate([np.stack([k[:, :-1].ravel(), k[:, 1:].ravel()], 1),
+                            np.stack([k[:-1, :].ravel(), k[1:, :].ravel()], 1)])
+    D = np.zeros((len(pairs), m))
+    D[np.arange(len(pairs)), pairs[:, 0]] = -1.0
+    D[np.arange(len(pairs)), pairs[:, 1]] = 1.0
+    q_inv = np.linalg.inv(D.T @ D + EXACT_FIT_RIDGE * np.eye(m))
+    return q_inv @ W.T @ np.linalg.pinv(W @ q_inv @ W.T, rcond=1e-12)
+
+
 @dataclass(frozen=True, eq=False)
 class BTFCloth:
     """A BTF resampled onto regular light × view grids: what the "BTF Cloth" node group samples.
@@ -493,7 +497,7 @@ class BTFCloth:
 
     @classmethod
     def from_brdf(cls, table, grid: Optional[int] = None, grid_views: Optional[int] = None, *,
-                  sphere: bool = False) -> "BTFCloth":
+                  sphere: bool = False, exact: bool = False) -> "BTFCloth":
         """The BRDF level of a mesh tile in the same form: its BRDF table as a BTF of 1×1-pixel images.
 
         A BTF image's mean over the tile is the BRDF sample of the same pair
@@ -507,6 +511,15 @@ class BTFCloth:
         difference between the two simulated tables (holes included: the
         pixel is ``c + (1 − α)·background`` on both levels). G defaults to
         :func:`btf_grid_size` of the table's direction counts.
+
+        ``exact=True`` (the BRDF level of heightfield cloth, whose near level
+        is no BTF): instead of resampling, the node values are fitted with
+        :func:`exact_grid_weights` (separately over lights and views, the
+        taps being a tensor product), so :meth:`lookup` gives back the table
+        at every stored pair and blends smoothly between; the ambient column
+        is the same quadrature over the stored lights. G defaults to
+        ``2·btf_grid_size − 1`` (half the node spacing; the atlas of 1×1
+        images stays small). Hemisphere tables only.
         """
         from . import btf as btfmod
 
@@ -517,6 +530,8 @@ class BTFCloth:
             raise InputError(f"BRDF table values must be (L={len(lights)}, V={len(views)}, 3), got {values.shape}")
         trans = getattr(table, "transparency", None)
         trans = np.zeros(len(views), np.float32) if trans is None else np.asarray(trans, dtype=np.float32)
+        if exact:
+            return cls._fit_brdf(lights, views, values, trans, grid, grid_views, sphere)
         images = np.empty((len(views), len(lights), 1, 1, 4), np.float32)
         images[..., :3] = values.transpose(1, 0, 2)[:, :, None, None, :]
         images[..., 3] = np.clip(1.0 - trans, 0.0, 1.0)[:, None, None, None]
@@ -526,6 +541,28 @@ class BTFCloth:
         gv = int(grid_views) if grid_views is not None else (
             int(grid) if grid is not None else btf_grid_size(len(views), 1))
         return cls.from_btf(as_btf, gl, gv)
+
+    @classmethod
+    def _fit_brdf(cls, lights, views, values, trans, grid, grid_views, sphere) -> "BTFCloth":
+        if sphere or (lights[:, 2] <= 0).any() or (views[:, 2] <= 0).any():
+            raise InputError("an exact BRDF level needs a hemisphere table (all directions above the horizon)")
+        gl = int(grid) if grid is not None else 2 * btf_grid_size(len(lights), 1) - 1
+        gv = int(grid_views) if grid_views is not None else (
+            int(grid) if grid is not None else 2 * btf_grid_size(len(views), 1) - 1)
+        if gl < 2 or gv < 2:
+            raise InputError(f"BRDF-level grids need at least 2 nodes per side, got {gl} and {gv}")
+        if gl * gl < len(lights) or gv * gv < len(views):
+            raise InputError(f"grids {gl}² and {gv}² have fewer nodes than the table's {len(lights)} lights and "
+                             f"{len(views)} views")
+        al, av = exact_grid_weights(lights, gl), exact_grid_weights(views, gv)
+        vals = values.astype(np.float64)
+        tiles = np.zeros((gv * gv, gl * gl + 1, 1, 1, 4), np.float32)
+        tiles[:, :-1, 0, 0, :3] = np.einsum("jv,il,lvc->jic", av, al, vals)
+        # Ambient response: the quadrature of from_btf over the stored lights, at the fitted view nodes.
+        solid = 2.0 * np.pi / len(lights)
+        tiles[:, -1, 0, 0, :3] = solid * np.einsum("jv,l,lvc->jc", av, lights[:, 2], vals)
+        tiles[:, :, 0, 0, 3] = np.clip(av @ (1.0 - trans.astype(np.float64)), 0.0, 1.0)[:, None]
+        return cls(tiles=tiles, grid_lights=gl, grid_views=gv)
 
     @classmethod
     def from_bundle(cls, b, grid: Optional[int] = None, grid_views: Optional[int] = None) -> "BTFCloth":

@@ -361,7 +361,7 @@ def test_far_level_eevee_matches_the_cpu_model(lod_bundle, tmp_path):
     gpu = _cloth.render_png(tmp_path / "btf_far.png")
     seconds = time.perf_counter() - t0
     b = bundle.open(lod_bundle)
-    far = lod.mesh_level_model(b, (GRID, GRID))
+    far = lod.level_model(b, (GRID, GRID))
     ref = reference(far, sun)
     diff = np.abs(gpu - ref)
     print(f"BTF far level (per-light): max |GPU - CPU| = {diff.max() * 255:.2f}/255, render {seconds:.1f} s")

@@ -63,16 +63,16 @@ def test_sampling_wraps_and_interpolates():
         cloth_model.sample(img, t, "cubic")
 
 
-def test_brdf_lod_table_of_a_constant_brdf_is_constant():
+def test_exact_brdf_level_of_a_constant_brdf_is_constant():
     class Table:
         lights = np.array([[0, 0, 1.0], [0.6, 0, 0.8], [0.8, 0, 0.6]])
         views = lights
         values = np.full((3, 3, 3), 0.2)
 
-    lod = cloth_model.brdf_lod_table(Table, size=4)
-    assert lod.shape == (4, 4, 3) and np.allclose(lod, 0.2)
-    out = cloth_model.shade_brdf_level(lod, (0, 0.6, 0.8), (0, 0, 1), (1, 1, 1))
-    assert np.allclose(out, 0.2 * 0.8)
+    far = cloth_model.BTFCloth.from_brdf(Table, 3, exact=True)
+    assert far.resolution == 1 and np.allclose(far.tiles[:, :-1, ..., :3], 0.2, atol=1e-6)
+    out = far.shade(np.array([0.5, 0.5]), (0, 0.6, 0.8), (0.3, 0, 0.95), (1, 1, 1))
+    assert np.allclose(out, 0.2 * 0.8, rtol=1e-5)
 
 
 # -- the horizon (heightfield cloth): light from below cannot reach the top ------------------------------------------
@@ -152,16 +152,21 @@ def test_direct_light_just_above_the_horizon_tends_to_zero_as_the_cosine():
 
 
 @pytest.fixture(scope="module")
-def weave_tile(tmp_path_factory):
-    """The bundled plain weave at 24² texels and 48 directions (a heightfield bundle with scatter regions)."""
+def weave_bundle(tmp_path_factory):
+    """The bundled plain weave at 24² texels and 48 directions (a heightfield bundle with scatter regions and a
+    16 × 16 BRDF table)."""
     from precompute import bundle, pipeline
 
     folder = tmp_path_factory.mktemp("weave")
     text = (REPO / "presets/plain-weave.toml").read_text()
     text = text.replace("[128, 128]", "[24, 24]").replace("directions = 128", "directions = 48")
     (folder / "pw.toml").write_text(text)
-    return cloth_model.HeightfieldCloth.from_bundle(bundle.open(pipeline.bake_preset(folder / "pw.toml",
-                                                                                      folder / "pw.loom")))
+    return bundle.open(pipeline.bake_preset(folder / "pw.toml", folder / "pw.loom"))
+
+
+@pytest.fixture(scope="module")
+def weave_tile(weave_bundle):
+    return cloth_model.HeightfieldCloth.from_bundle(weave_bundle)
 
 
 def test_baked_tile_follows_the_cosine_down_to_the_horizon(weave_tile):
@@ -188,6 +193,79 @@ def test_indirect_light_scales_with_the_macro_irradiance():
     t = cloth_model.tile_coordinates(cloth_model.pixel_uvs(4, 4))
     for l in (elevated(90.0), elevated(45.0, 10.0), elevated(12.0, 200.0), elevated(0.5, 77.0)):
         assert np.allclose(model.indirect(t, l), l[2] * j, rtol=1e-5)
+
+
+# -- BRDF level of heightfield cloth: the BRDF table as an exactly fitted BTF of 1×1 images -----------------------
+
+#: Stated tolerance of the near heightfield model averaged over the tile against the far level (= the BRDF table),
+#: relative, per RGB channel, for light and view within 45° / 60° of the normal. The near level approximates the
+#: simulated transport (bump map + ellipse shadows + baked indirect light, no masking): measured 17 % / 32 % at
+#: worst on this bake (the far level is brighter toward the back-scattering hot spot, darker in forward scattering).
+HF_LOD_TOLERANCE = {45: 0.22, 60: 0.40}
+#: Stated tolerance of the far level's ambient response (quadrature of the table) against the near level's
+#: ``ambient · albedo`` averaged over the tile: measured 6.5 %.
+HF_AMBIENT_TOLERANCE = 0.10
+
+
+def test_heightfield_brdf_level_is_the_brdf_table(weave_bundle):
+    """At every stored light × view pair the far level gives back the bundle's table, azimuths included."""
+    table = weave_bundle.brdf
+    assert np.all(np.asarray(table.transparency) == 0)
+    far = cloth_model.BTFCloth.from_brdf(table, exact=True)
+    assert far.resolution == 1 and far.grid_lights == 2 * cloth_model.btf_grid_size(len(table.lights), 1) - 1
+    for i, l in enumerate(table.lights):
+        for j, v in enumerate(table.views):
+            fa = far.lookup(np.array([0.37, 0.61]), l, v)
+            assert np.allclose(fa[:3], table.values[i, j], rtol=1e-4, atol=1e-6), (i, j, fa, table.values[i, j])
+            assert abs(fa[3] - 1.0) < 1e-6
+            e = np.array([2.0, 1.5, 1.0])
+            assert np.allclose(far.shade(np.array([0.1, 0.9]), l, v, e), e * l[2] * table.values[i, j], rtol=1e-4)
+    # The table does depend on the azimuth (an isotropic table cannot give it back).
+    back = far.lookup(np.array([0.5, 0.5]), elevated(45.0, 0.0), elevated(45.0, 0.0))[0]
+    forward = far.lookup(np.array([0.5, 0.5]), elevated(45.0, 180.0), elevated(45.0, 0.0))[0]
+    assert back > 1.1 * forward, (back, forward)
+
+
+def test_heightfield_brdf_level_interpolates_smoothly(weave_bundle):
+    """Between the stored directions: continuous (Lipschitz along arcs), non-negative, no wild overshoot."""
+    table = weave_bundle.brdf
+    far = cloth_model.BTFCloth.from_brdf(table, exact=True)
+    uv = np.array([0.5, 0.5])
+    top = float(table.values.max())
+    for view in (elevated(90.0), elevated(50.0, 40.0), elevated(20.0, 200.0)):
+        for elevation in (70.0, 40.0, 15.0):
+            az = np.arange(0.0, 360.0, 0.5)
+            vals = np.stack([far.lookup(uv, elevated(elevation, a), view)[:3] for a in az])
+            assert vals.min() >= 0.0 and vals.max() <= 1.25 * top, (vals.min(), vals.max(), top)
+            jumps = np.abs(np.diff(vals, axis=0)).max()
+            assert jumps <= 0.05 * top, (view, elevation, jumps)
+        el = np.arange(1.0, 90.0, 0.25)
+        vals = np.stack([far.lookup(uv, elevated(e, 30.0), view)[:3] for e in el])
+        assert np.abs(np.diff(vals, axis=0)).max() <= 0.05 * top
+
+
+def test_heightfield_near_level_averages_to_the_brdf_level(weave_bundle, weave_tile):
+    near, far = weave_tile, cloth_model.BTFCloth.from_brdf(weave_bundle.brdf, exact=True)
+    uv = cloth_model.pixel_uvs(*near.shape[::-1])
+    worst = {k: 0.0 for k in HF_LOD_TOLERANCE}
+    errors = []
+    for tl in (0.0, 30.0, 45.0, 60.0):
+        for tv in (0.0, 30.0, 45.0, 60.0):
+            for pl, pv in ((0, 180), (90, 45), (30, 30), (200, 110)):
+                l, v = elevated(90.0 - tl, pl), elevated(90.0 - tv, pv)
+                want = near.shade(uv, l, v, (2.0, 2.0, 2.0)).mean(axis=(0, 1))
+                got = far.shade(np.array([0.37, 0.61]), l, v, (2.0, 2.0, 2.0))
+                err = np.abs(got / want - 1).max()
+                errors.append(err)
+                for k in worst:
+                    if max(tl, tv) <= k:
+                        worst[k] = max(worst[k], err)
+    print("heightfield BRDF level vs tile-averaged near model, largest relative difference:",
+          {f"≤{k}°": round(v, 4) for k, v in worst.items()}, "median", round(float(np.median(errors)), 4))
+    assert all(worst[k] <= HF_LOD_TOLERANCE[k] for k in worst), worst
+    for v in (elevated(90.0), elevated(50.0, 30.0), elevated(30.0, 250.0)):
+        amb = far.ambient_response(np.array([0.5, 0.5]), v)
+        assert np.all(np.abs(amb / near.mean_albedo() - 1) <= HF_AMBIENT_TOLERANCE), (amb, near.mean_albedo())
 
 
 # -- BRDF level of BTF cloth (mesh bundles): the tile average of the BTF (thesis 6.1) --------------------------------
