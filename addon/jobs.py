@@ -441,6 +441,8 @@ class JobOperatorMixin:
 
     def _complete(self, context, worker: Worker, job: Job) -> set[str]:
         status = worker.wait()
+        # Lines that arrived between the last poll and the exit: show the final progress too.
+        context.window_manager.progress_update(worker.fraction)
         self._finish(context)
         if status == 0:
             self.job_done(context, job)
