@@ -20,7 +20,7 @@ from pathlib import Path
 import bpy
 from bpy.props import BoolProperty
 
-from ..precompute.errors import InputError, LoomlightError
+from ..precompute.core.errors import InputError, LoomlightError
 from . import bundles, jobs
 from .operators import resolve_bundle_path, toml_value
 
@@ -108,7 +108,7 @@ def tile_object_preset(settings, workdir: Path) -> Path:
     colours, the preset's lobes); the panel's directions and bounces, and
     the BTF settings, go to ``[bake]``.
     """
-    from ..precompute import meshio, presets
+    from ..precompute import tilefiles as meshio, presets
     from . import tile_objects
 
     obj = settings.tile_object
@@ -165,7 +165,7 @@ def bake_job(settings, out: Path, *, force: bool, preset: Path | None = None) ->
         raise
 
     def run_inline(progress):
-        from ..precompute import pipeline  # heavy (embreex): imported when baking only
+        from ..precompute import bake as pipeline  # heavy (embreex): imported when baking only
 
         pipeline.bake_preset(job_file, out, force=force, progress=progress)
 

@@ -17,7 +17,7 @@ from pathlib import Path
 import bpy
 
 from ..precompute import bundle as bundlemod
-from ..precompute.errors import BundleError
+from ..precompute.core.errors import BundleError
 
 FILE_KEY = "loomlight_file"
 STAMP_KEY = "loomlight_stamp"
@@ -116,7 +116,7 @@ def btf_image(b, grid=None, model=None):
     CPU twin of the nodes); the image is reused while the bundle and the
     grid are unchanged.
     """
-    from ..precompute import cloth_model
+    from ..precompute.shading import cloth_model
 
     if model is None:
         model = cloth_model.BTFCloth.from_bundle(b, grid)
@@ -190,7 +190,7 @@ class LOOMLIGHT_OT_load_bundle(bpy.types.Operator):
         return {'RUNNING_MODAL'}
 
     def execute(self, context):
-        from ..precompute.errors import LoomlightError
+        from ..precompute.core.errors import LoomlightError
         from . import materials
 
         raw = self.filepath.strip()

@@ -40,7 +40,7 @@ from typing import Any, Callable, Optional, Union
 
 import bpy
 
-from ..precompute.errors import LoomlightError
+from ..precompute.core.errors import LoomlightError
 
 #: The extension's root directory (holds ``precompute/``); on the worker's PYTHONPATH.
 ROOT = Path(__file__).resolve().parent.parent

@@ -48,7 +48,7 @@ def mesh_grids(b, grid=None) -> tuple:
     Read from the manifest (no BTF images are loaded); a mesh bundle without
     a BTF gets the grids of its BRDF table's direction counts.
     """
-    from ..precompute.cloth_model import btf_grid_size
+    from ..precompute.shading.cloth_model import btf_grid_size
 
     if grid is not None:
         return int(grid), int(grid)
@@ -73,7 +73,7 @@ def level_model(b, grids=None):
     Mesh bundle: resampled on ``grids`` (default :func:`mesh_grids`);
     heightfield bundle: fitted exactly (default grids of ``from_brdf``).
     """
-    from ..precompute import cloth_model
+    from ..precompute.shading import cloth_model
 
     table = b.brdf
     if not b.is_mesh:

@@ -26,7 +26,7 @@ import math
 
 import bpy
 
-from ..precompute.errors import BundleError, LoomlightError
+from ..precompute.core.errors import BundleError, LoomlightError
 from . import bundles, lod, nodes_btf, nodes_common, nodes_heightfield
 
 MATERIAL_PREFIX = "Loomlight"
@@ -57,7 +57,7 @@ def _settings(scene):
 
 def check_heightfield_bundle(b, *, need_brdf: bool = False) -> None:
     """Read every map the materials need (BundleError, one line, for a bad bundle)."""
-    from ..precompute import cloth_model
+    from ..precompute.shading import cloth_model
 
     cloth_model.HeightfieldCloth.from_bundle(b)
     if need_brdf:
@@ -132,7 +132,7 @@ def build_btf_material(b, scene, *, name=None, interpolation='Linear', key_light
         opts["tiling"] = tiling
     if use_lod is not None:
         opts["use_lod"] = use_lod
-    from ..precompute import cloth_model
+    from ..precompute.shading import cloth_model
 
     model = cloth_model.BTFCloth.from_bundle(b, grid)  # checks everything before data-blocks change
     far_model = lod.level_model(b, (model.grid_lights, model.grid_views)) if opts["use_lod"] else None

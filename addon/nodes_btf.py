@@ -2,7 +2,7 @@
 
 Blender's shader nodes cannot find the stored directions around a light or
 view direction in a Fibonacci set, so the BTF is re-packed at build time
-(``precompute.cloth_model.BTFCloth``, whose docstring is the reference; the
+(``precompute.shading.cloth_model.BTFCloth``, whose docstring is the reference; the
 GPU test compares both): resampled onto a regular G_l×G_l grid of light
 directions and a G_v×G_v grid of view directions over the disk
 ``p = (d_x, d_y) / sqrt(1 + d_z)`` (equal-area, smooth at the zenith), every
@@ -58,7 +58,7 @@ def build(bundle, image, model, *, name: str | None = None, interpolation: str =
         Must have the ``btf`` product.
     image : bpy.types.Image
         The re-packed atlas, ``model.atlas()`` (:func:`addon.bundles.btf_image`).
-    model : precompute.cloth_model.BTFCloth
+    model : precompute.shading.cloth_model.BTFCloth
         The resampled BTF (grid sizes and resolution are read from it).
     name : str, optional
         Group name (default :func:`group_name`).
@@ -74,7 +74,7 @@ def build(bundle, image, model, *, name: str | None = None, interpolation: str =
     -------
     bpy.types.ShaderNodeTree
     """
-    from ..precompute.cloth_model import BTF_MIN_ALPHA
+    from ..precompute.shading.cloth_model import BTF_MIN_ALPHA
 
     if per_light is None:
         per_light = nodes_common.has_light_nodes()
@@ -158,7 +158,7 @@ def build(bundle, image, model, *, name: str | None = None, interpolation: str =
 def _grid_taps(g: Graph, x, y, z, size: int):
     """Bilinear taps of a tangent-frame direction on the size×size grid: [(node index, weight)] × 4.
 
-    Same as ``precompute.cloth_model.grid_taps``: p = (x, y)/sqrt(1 + max(z, 0)),
+    Same as ``precompute.shading.cloth_model.grid_taps``: p = (x, y)/sqrt(1 + max(z, 0)),
     c = (p + 1)/2·(G − 1), i0 = clamp(floor(c), 0, G − 2), f = c − i0.
     """
     s = g.div(1.0, g.math('SQRT', g.add(g.maximum(z, 0.0), 1.0)))

@@ -1,6 +1,6 @@
 """The "Heightfield Cloth" node group: chapter 6 bundle data as a bump map with shadows and indirect light.
 
-The group evaluates the model of ``precompute/cloth_model.py`` per pixel
+The group evaluates the model of ``precompute/shading/cloth_model.py`` per pixel
 (that module's docstring is the reference; the GPU test compares both):
 bump normal from ``normals.exr`` in the UV map's tangent frame, the tile's
 micro BRDF (``material.exr``, ``material_lobe.exr``), the ellipse shadow
@@ -166,7 +166,7 @@ def _scatter_setup(g: Graph, bundle, images, t, interpolation):
 
 def _horizon(g: Graph, lz):
     """``cloth_model.horizon``: t(2 − t) with t = clamp(l_z / HORIZON_WIDTH, 0, 1)."""
-    from ..precompute.cloth_model import HORIZON_WIDTH
+    from ..precompute.shading.cloth_model import HORIZON_WIDTH
 
     t = g.math('MULTIPLY', lz, 1.0 / HORIZON_WIDTH, clamp=True)
     return g.mul(t, g.sub(2.0, t))

@@ -13,7 +13,7 @@ import bpy
 import numpy as np
 from bpy.props import BoolProperty, FloatProperty, FloatVectorProperty, IntProperty, StringProperty
 
-from ..precompute.errors import BundleExistsError, InputError
+from ..precompute.core.errors import BundleExistsError, InputError
 from . import jobs
 
 BUNDLE_SUFFIX = ".loom"
@@ -283,7 +283,7 @@ class LOOMLIGHT_OT_bake_heightfield(jobs.JobOperatorMixin, bpy.types.Operator):
         force = bool(self.overwrite)
 
         def run_inline(progress):
-            from ..precompute import pipeline  # heavy (embreex): imported when baking only
+            from ..precompute import bake as pipeline  # heavy (embreex): imported when baking only
 
             pipeline.bake_preset(preset, out, force=force, progress=progress)
 

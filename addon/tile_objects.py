@@ -26,7 +26,7 @@ import json
 import bpy
 import numpy as np
 
-from ..precompute.errors import InputError
+from ..precompute.core.errors import InputError
 from ..precompute.geometry.tile import MeshTile
 
 PERIOD_PROP = "loomlight_period"

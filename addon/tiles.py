@@ -18,12 +18,12 @@ import bpy
 from bpy.props import BoolProperty, EnumProperty, FloatProperty, FloatVectorProperty, IntProperty, IntVectorProperty, StringProperty
 
 from ..precompute import presets as presets_mod
-from ..precompute.errors import InputError, LoomlightError
+from ..precompute.core.errors import InputError, LoomlightError
 from ..precompute.geometry.heightfields import GENERATORS, tile_from_generator
 from ..precompute.geometry.knit import KnitSpec, build_knit
 from ..precompute.geometry.weave import WeaveSpec, build_weave
 from ..precompute.geometry.yarn import YarnSpec
-from ..precompute.schema import Rule, record_problems
+from ..precompute.core.schema import Rule, record_problems
 from . import tile_objects
 
 #: Preset enum item meaning "the parameters as they are".
@@ -94,7 +94,7 @@ class ParamField:
 
 @dataclass(frozen=True)
 class ParamGroup:
-    """Operator properties for the fields of one :class:`~precompute.schema.Record` class.
+    """Operator properties for the fields of one :class:`~precompute.core.schema.Record` class.
 
     Parameters
     ----------

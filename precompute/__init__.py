@@ -8,4 +8,4 @@ inside Blender, so every import inside it is relative.
 
 __version__ = "0.1.0"
 
-from .errors import LoomlightError  # noqa: E402,F401
+from .core.errors import LoomlightError  # noqa: E402,F401

@@ -64,7 +64,7 @@ def main(argv=None) -> int:
     import bpy
     from loomlight.addon import materials
     from loomlight.precompute import bundle
-    from loomlight.precompute.errors import LoomlightError
+    from loomlight.precompute.core.errors import LoomlightError
 
     t0 = time.perf_counter()
     bpy.ops.wm.read_homefile(use_empty=True)

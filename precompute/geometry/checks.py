@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..errors import InputError
+from ..core.errors import InputError
 from .tile import ClothTile, MeshTile, YarnCurve
 from .yarn import bezier_points
 

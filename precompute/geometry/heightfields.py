@@ -28,10 +28,10 @@ Materials are small integer ids per texel (``int16``, ``0 .. M-1``), e.g. warp
 preset must cover with ``[[materials]]`` entries.
 
 Generator parameters are frozen records (:class:`WeaveParams`, ...) that check
-themselves on construction and raise :class:`~precompute.errors.InputError`;
-:func:`~precompute.schema.record_problems` gives the same checks as a list,
+themselves on construction and raise :class:`~precompute.core.errors.InputError`;
+:func:`~precompute.core.schema.record_problems` gives the same checks as a list,
 so the preset validator can collect every problem before reporting (the
-machinery lives in :mod:`precompute.schema`, the weave patterns in
+machinery lives in :mod:`precompute.core.schema`, the weave patterns in
 :mod:`precompute.geometry.patterns`; both are re-exported here).
 """
 
@@ -46,21 +46,10 @@ from typing import Callable, Optional
 
 import numpy as np
 
-from ..images import _one_line
-from ..errors import InputError
+from ..core.images import _one_line
+from ..core.errors import InputError
 from .patterns import basket, pattern_from_spec, plain, satin, twill, validate_pattern
-from ..schema import (
-    _is_int,
-    _is_real,
-    _numbers,
-    coerce,
-    describe,
-    did_you_mean,
-    param,
-    Record,
-    record_problems,
-    Rule,
-)
+from ..core.schema import _is_int, _is_real, _numbers, coerce, describe, did_you_mean, param, Record, record_problems, Rule
 
 __all__ = [
     "HeightfieldTile",

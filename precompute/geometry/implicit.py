@@ -50,7 +50,7 @@ from typing import Optional
 
 import numpy as np
 
-from ..errors import InputError
+from ..core.errors import InputError
 from .tile import ClothTile, MeshTile, YarnCurve
 
 __all__ = ["implicit_mesh", "distance_field", "marching_tetrahedra", "FREUDENTHAL_TETRAHEDRA"]

@@ -59,8 +59,8 @@ import numbers
 from dataclasses import dataclass, field, fields
 import numpy as np
 
-from ..errors import InputError
-from ..schema import Record, param, record_problems
+from ..core.errors import InputError
+from ..core.schema import Record, param, record_problems
 from .tile import ClothTile, YarnCurve
 
 __all__ = [
@@ -165,7 +165,7 @@ class KnitSpec(Record):
     def problems(cls, values, where: str = "") -> list:
         """Every problem of a mapping of knit parameters (preset validation).
 
-        Use this instead of :func:`~precompute.schema.record_problems` for
+        Use this instead of :func:`~precompute.core.schema.record_problems` for
         knit tables: it does the same (unknown keys, types, ranges,
         :meth:`_cross_problems`) and also checks ``row_materials``, which
         the schema has no kind for. Returns one-line messages.

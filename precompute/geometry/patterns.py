@@ -12,8 +12,8 @@ from typing import Optional
 
 import numpy as np
 
-from ..errors import InputError
-from ..schema import _is_int, _matrix01, describe, did_you_mean
+from ..core.errors import InputError
+from ..core.schema import _is_int, _matrix01, describe, did_you_mean
 
 
 def validate_pattern(pattern) -> np.ndarray:

@@ -31,8 +31,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..errors import InputError
-from ..schema import _is_int
+from ..core.errors import InputError
+from ..core.schema import _is_int
 from .heightfields import HeightfieldTile, texel_centres
 from .tile import ClothTile, MeshTile
 
@@ -44,7 +44,7 @@ MAX_CROSSINGS = 3
 
 def _run(scene, o, d, dists):
     """One embreex query, split over threads (embreex releases the GIL)."""
-    from ..raycast import default_threads
+    from ..core.raycast import default_threads
 
     n = len(o)
     k = min(default_threads(), max(1, n // 8192))

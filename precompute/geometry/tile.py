@@ -18,7 +18,7 @@ from typing import Optional
 
 import numpy as np
 
-from ..errors import InputError
+from ..core.errors import InputError
 
 
 def _frozen(a, dtype, shape_tail, what: str) -> np.ndarray:

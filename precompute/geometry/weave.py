@@ -26,8 +26,8 @@ from dataclasses import dataclass, field, fields
 
 import numpy as np
 
-from ..errors import InputError
-from ..schema import Record, _is_int, describe, param, record_problems
+from ..core.errors import InputError
+from ..core.schema import Record, _is_int, describe, param, record_problems
 from .patterns import validate_pattern
 from .tile import ClothTile, YarnCurve
 from .yarn import YarnSpec, sweep_all

@@ -44,8 +44,8 @@ from typing import Optional
 
 import numpy as np
 
-from ..errors import InputError
-from ..schema import Record, param, record_problems
+from ..core.errors import InputError
+from ..core.schema import Record, param, record_problems
 from .tile import ClothTile, MeshTile, Strand, YarnCurve
 
 __all__ = [

@@ -53,7 +53,7 @@ def write_tiny_preset(folder: Path) -> Path:
 
 def bake_tiny(folder: Path) -> Path:
     """Bake the tiny preset with the backend (no Blender) → bundle path."""
-    from loomlight.precompute import pipeline
+    from loomlight.precompute import bake as pipeline
 
     return pipeline.bake_preset(write_tiny_preset(folder), Path(folder) / "tiny-weave.loom")
 

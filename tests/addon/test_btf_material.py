@@ -61,7 +61,8 @@ def btf_bundle(source_addon, tmp_path_factory):
 
 
 def open_model(path):
-    from loomlight.precompute import bundle, cloth_model
+    from loomlight.precompute import bundle
+    from loomlight.precompute.shading import cloth_model
 
     return cloth_model.BTFCloth.from_bundle(bundle.open(path), GRID)
 
@@ -158,7 +159,7 @@ def test_corrupt_bundle_is_reported_and_changes_nothing(btf_bundle, tmp_path, da
 
 def test_interpolation_is_continuous_as_the_light_rotates(btf_bundle):
     """Rotating the light by 0.25° steps: no jump above the bilinear bound of the grid data."""
-    from loomlight.precompute import cloth_model
+    from loomlight.precompute.shading import cloth_model
 
     model = open_model(btf_bundle)
     uv = cloth_model.pixel_uvs(16, 16)
@@ -187,8 +188,10 @@ def test_interpolation_is_continuous_as_the_light_rotates(btf_bundle):
 
 
 def test_cpu_reference_matches_the_btf_at_grid_nodes(btf_bundle):
-    """At a grid node the blend is the resampled BTF itself (precompute.btf.sample there)."""
-    from loomlight.precompute import bundle, btf, cloth_model
+    """At a grid node the blend is the resampled BTF itself (precompute.measure.btf.sample there)."""
+    from loomlight.precompute import bundle
+    from loomlight.precompute.measure import btf
+    from loomlight.precompute.shading import cloth_model
 
     model = open_model(btf_bundle)
     b = bundle.open(btf_bundle)
@@ -221,7 +224,7 @@ def world_colour(colour):
 
 
 def reference(model, sun, *, strength=1.0):
-    from loomlight.precompute import cloth_model
+    from loomlight.precompute.shading import cloth_model
 
     light = np.array(sun.matrix_world.to_3x3().col[2])
     e = sun.data.energy * np.array(sun.data.color)
@@ -232,7 +235,7 @@ def reference(model, sun, *, strength=1.0):
 
 @pytest.mark.skipif(not hasattr(bpy.types, "ShaderNodeLightAccumulation"), reason="needs EEVEE's per-light nodes")
 def test_per_light_eevee_matches_cpu_model_and_shows_the_holes(btf_bundle, tmp_path):
-    from loomlight.precompute import cloth_model
+    from loomlight.precompute.shading import cloth_model
 
     plane, sun = _cloth.plane_scene(SIZE, sun_rotation=(50.0, 0.0, 30.0), strength=2.5)
     world_colour(WORLD)
@@ -340,7 +343,7 @@ def test_distance_blend_is_built_idempotently_from_the_same_bundle(lod_bundle):
 
 def test_distance_blend_needs_the_brdf_and_changes_nothing_without_it(btf_bundle):
     """The CLI's btf bundle has no brdf product: reported before any data-block changes."""
-    from loomlight.precompute.errors import BundleError
+    from loomlight.precompute.core.errors import BundleError
 
     before = data_state()
     with pytest.raises(BundleError, match="brdf"):

@@ -99,14 +99,14 @@ def render_exr(path):
 
 def pixel_points(size=SIZE):
     """World positions of the pixel centres on the plane (z = 0), (H,W,3), and their UVs (H,W,2)."""
-    from loomlight.precompute import cloth_model
+    from loomlight.precompute.shading import cloth_model
 
     uv = cloth_model.pixel_uvs(size, size)
     return np.concatenate([uv * 2.0 - 1.0, np.zeros(uv.shape[:-1] + (1,))], axis=-1), uv
 
 
 def light_terms(light, points):
-    from loomlight.precompute import cloth_model
+    from loomlight.precompute.shading import cloth_model
 
     m = light.matrix_world
     d = light.data
@@ -117,7 +117,8 @@ def light_terms(light, points):
 
 def reference(bundle_path, light):
     """The CPU model per pixel (a local light has its own direction and irradiance at every pixel)."""
-    from loomlight.precompute import bundle, cloth_model
+    from loomlight.precompute import bundle
+    from loomlight.precompute.shading import cloth_model
 
     model = cloth_model.HeightfieldCloth.from_bundle(bundle.open(bundle_path))
     points, uv = pixel_points()
@@ -132,7 +133,7 @@ def reference(bundle_path, light):
 
 
 def srgb_diff(a, b):
-    from loomlight.precompute import cloth_model
+    from loomlight.precompute.shading import cloth_model
 
     return np.abs(cloth_model.to_srgb(a) - cloth_model.to_srgb(b))
 
@@ -220,7 +221,7 @@ def test_per_light_eevee_point_light_matches_cpu_model(tiny_bundle, tmp_path):
     t0 = time.perf_counter()
     gpu = _cloth.render_png(tmp_path / "eevee_point.png")
     seconds = time.perf_counter() - t0
-    from loomlight.precompute import cloth_model
+    from loomlight.precompute.shading import cloth_model
 
     ref = np.round(cloth_model.to_srgb(reference(tiny_bundle, light)) * 255.0) / 255.0
     diff = np.abs(gpu - ref)

@@ -1,4 +1,4 @@
-"""The GPU path matches the CPU model: EEVEE renders of a flat plane vs ``precompute.cloth_model``.
+"""The GPU path matches the CPU model: EEVEE renders of a flat plane vs ``precompute.shading.cloth_model``.
 
 A 2×2 plane with UVs 0..1 fills an orthographic camera looking straight
 down; Tiling 2 on a 16×16 tile puts every pixel centre of the 32×32 image on
@@ -31,7 +31,8 @@ def tiny_bundle(source_addon, tmp_path_factory):
 
 
 def reference(bundle_path, sun, *, key_light=False):
-    from loomlight.precompute import bundle, cloth_model
+    from loomlight.precompute import bundle
+    from loomlight.precompute.shading import cloth_model
 
     model = cloth_model.HeightfieldCloth.from_bundle(bundle.open(bundle_path))
     light = np.array(sun.matrix_world.to_3x3().col[2])
@@ -72,7 +73,7 @@ def test_per_light_eevee_matches_cpu_model(tiny_bundle, tmp_path):
 
 
 def test_key_light_eevee_matches_cpu_model(tiny_bundle, tmp_path):
-    from loomlight.precompute import cloth_model
+    from loomlight.precompute.shading import cloth_model
 
     plane, sun = _cloth.plane_scene(SIZE, sun_rotation=(86.0, 0.0, -120.0), strength=3.0)
     lz = float(sun.matrix_world.to_3x3().col[2][2])

@@ -132,8 +132,7 @@ def sine_image(size=16):
 
 def test_bake_in_background(installed, user_resources, tmp_path):
     root = user_resources / "extensions" / "user_default" / "loomlight"
-    if not (root / "precompute" / "pipeline.py").exists():
-        pytest.skip("precompute/pipeline.py is not there yet")
+    assert (root / "precompute" / "bake" / "__init__.py").is_file()
     sine_image()
     out = tmp_path / "sine.loom"
     t0 = time.perf_counter()
@@ -144,8 +143,7 @@ def test_bake_in_background(installed, user_resources, tmp_path):
     assert not [p for p in tmp_path.iterdir() if ".tmp-" in p.name]
     manifest = importlib.import_module(ADDON + ".precompute.bundle").open(out).manifest
     assert isinstance(manifest, dict)
-    if not (root / "precompute" / "__main__.py").exists():
-        pytest.skip("precompute/__main__.py (the CLI) is not there yet")
+    assert (root / "precompute" / "__main__.py").is_file()
     jobs = sys.modules[ADDON + ".addon.jobs"]
     proc = subprocess.run(jobs.backend_argv("inspect", str(out), "--json"), cwd=tmp_path, env=jobs.backend_env(),
                           capture_output=True, text=True, timeout=120)
@@ -156,8 +154,7 @@ def test_bake_in_background(installed, user_resources, tmp_path):
 def test_worker_bake_and_cancel(installed, user_resources, tmp_path):
     """The modal path's worker, with the installed extension's backend CLI."""
     root = user_resources / "extensions" / "user_default" / "loomlight"
-    if not (root / "precompute" / "__main__.py").exists():
-        pytest.skip("precompute/__main__.py (the CLI) is not there yet")
+    assert (root / "precompute" / "__main__.py").is_file()
     jobs = sys.modules[ADDON + ".addon.jobs"]
     operators = sys.modules[ADDON + ".addon.operators"]
     heights = sine_image(32)

@@ -26,9 +26,9 @@ def private_tmp(tmp_path, monkeypatch):
 
 @pytest.fixture
 def fake_pipeline(source_addon, monkeypatch):
-    """Replace ``loomlight.precompute.pipeline`` by a recorder; ``fail`` makes it raise."""
+    """Replace ``loomlight.precompute.bake`` by a recorder; ``fail`` makes it raise."""
     import loomlight.precompute as precompute
-    from loomlight.precompute import errors
+    from loomlight.precompute.core import errors
 
     calls = []
     state = types.SimpleNamespace(calls=calls, fail=None)
@@ -48,10 +48,10 @@ def fake_pipeline(source_addon, monkeypatch):
         progress(1.0, "done")
         return out
 
-    module = types.ModuleType("loomlight.precompute.pipeline")
+    module = types.ModuleType("loomlight.precompute.bake")
     module.bake_preset = bake_preset
-    monkeypatch.setitem(sys.modules, "loomlight.precompute.pipeline", module)
-    monkeypatch.setattr(precompute, "pipeline", module, raising=False)
+    monkeypatch.setitem(sys.modules, "loomlight.precompute.bake", module)
+    monkeypatch.setattr(precompute, "bake", module, raising=False)
     return state
 
 

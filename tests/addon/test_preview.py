@@ -1,4 +1,4 @@
-"""Cycles previews of the bundled presets (``precompute.preview``, bpy in background mode)."""
+"""Cycles previews of the bundled presets (``precompute.cli.preview``, bpy in background mode)."""
 
 from __future__ import annotations
 
@@ -10,9 +10,10 @@ import bpy
 import numpy as np
 import pytest
 
-from precompute import presets, preview
+from precompute import presets
+from precompute.cli import preview
 from precompute.geometry.tile import MeshTile
-from precompute.images import read_image
+from precompute.core.images import read_image
 
 REPO = Path(__file__).resolve().parents[2]
 ALL = presets.bundled()
@@ -56,7 +57,7 @@ def test_non_periodic_mesh_and_bad_arguments(tmp_path):
     tri = MeshTile([[0, 0, 0], [1, 0, 0], [0, 1, 0.2]], [[0, 1, 2]], None)
     out = preview.render(tri, (), tmp_path / "t.png", size=16, samples=1)
     assert read_image(str(out)).shape == (16, 16, 3)
-    from precompute.errors import InputError
+    from precompute.core.errors import InputError
 
     with pytest.raises(InputError, match="--size"):
         preview.render(tri, (), tmp_path / "x.png", size=8)

@@ -295,7 +295,7 @@ def test_mesh_tile_reads_edit_mode_changes(source_addon):
 
 def test_mesh_tile_without_period_is_an_error(source_addon):
     from loomlight.addon.tile_objects import mesh_tile_from_object
-    from loomlight.precompute.errors import InputError
+    from loomlight.precompute.core.errors import InputError
 
     bpy.ops.mesh.primitive_plane_add()
     with pytest.raises(InputError, match="has no tile period.*loomlight_period"):

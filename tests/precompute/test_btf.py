@@ -3,9 +3,10 @@
 import numpy as np
 import pytest
 
-from precompute import btf as btfmod
-from precompute import bundle, directions, meshgonio, pipeline, presets
-from precompute.errors import BundleError, InputError
+from precompute.measure import btf as btfmod
+from precompute import bundle, directions, bake as pipeline, presets
+from precompute.measure import meshgonio
+from precompute.core.errors import BundleError, InputError
 
 
 
@@ -29,7 +30,7 @@ SHINY = [((0.6, 0.5, 0.4), 0.2, 12.0, "phong")]
 @pytest.fixture(scope="module")
 def engine():
     """One prepared engine (vertex table, 2 bounces) of a bumpy sheet, shared by the tests."""
-    from precompute.surface import prepare_mesh
+    from precompute.surfaces import prepare_mesh
 
     mesh, _ = prepare_mesh(sheet(10, normals=True))
     return meshgonio.MeshGonio(mesh, SHINY, bounces=2, directions=64, discretization="vertices")

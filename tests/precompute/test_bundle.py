@@ -17,10 +17,13 @@ import pytest
 
 from precompute import bundle as bundlemod
 from precompute import directions as dirmod
-from precompute import gonio, microbrdf, pipeline, presets, shadows, visibility
+from precompute.measure import gonio
+from precompute.core import microbrdf
+from precompute import bake as pipeline, presets, visibility
+from precompute.visibility.shadows import ellipses as shadows
 from precompute.bundle import BundleWriter, check_output, from_atlas, to_atlas
-from precompute.errors import BundleError, BundleExistsError, CancelledError, InputError
-from precompute.images import image_info, read_image, write_image
+from precompute.core.errors import BundleError, BundleExistsError, CancelledError, InputError
+from precompute.core.images import image_info, read_image, write_image
 
 
 def preset_data(**bake) -> dict:

@@ -22,8 +22,8 @@ import numpy as np
 import pytest
 
 from precompute.geometry.tile import MeshTile
-from precompute.images import write_image
-from precompute.meshio import write_ply
+from precompute.core.images import write_image
+from precompute.tilefiles import write_ply
 
 REPO = Path(__file__).resolve().parents[2]
 GOLDEN = Path(__file__).with_name("golden") / "bundle_layouts.json"

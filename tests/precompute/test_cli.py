@@ -24,8 +24,8 @@ import OpenImageIO as oiio
 import pytest
 
 from precompute import bundle as bundlemod
-from precompute import pipeline
-from precompute.errors import format_bytes
+from precompute import bake as pipeline
+from precompute.core.errors import format_bytes
 
 REPO = Path(__file__).resolve().parents[2]
 TIMEOUT = 120

@@ -1,10 +1,11 @@
-"""The CPU twin of the garment node groups (precompute/cloth_model.py) and the scatter regions."""
+"""The CPU twin of the garment node groups (precompute/shading/cloth_model.py) and the scatter regions."""
 
 import numpy as np
 import pytest
 
-from precompute import cloth_model, scatter_regions
-from precompute.microbrdf import uniform, evaluate
+from precompute.shading import cloth_model
+from precompute.transport import scatter_regions
+from precompute.core.microbrdf import uniform, evaluate
 
 
 def flat_model(size=4, albedo=0.5, ks=0.0):
@@ -155,7 +156,7 @@ def test_direct_light_just_above_the_horizon_tends_to_zero_as_the_cosine():
 def weave_bundle(tmp_path_factory):
     """The bundled plain weave at 24² texels and 48 directions (a heightfield bundle with scatter regions and a
     16 × 16 BRDF table)."""
-    from precompute import bundle, pipeline
+    from precompute import bundle, bake as pipeline
 
     folder = tmp_path_factory.mktemp("weave")
     text = (REPO / "presets/plain-weave.toml").read_text()
@@ -278,7 +279,7 @@ LOD_TOLERANCE = {45: 0.05, 75: 0.12}
 @pytest.fixture(scope="module")
 def cotton_tile(tmp_path_factory):
     """The bundled plain-weave-cotton mesh preset, baked small: brdf and btf products, 16 directions each."""
-    from precompute import bundle, pipeline
+    from precompute import bundle, bake as pipeline
 
     folder = tmp_path_factory.mktemp("cotton")
     text = (REPO / "presets/plain-weave-cotton.toml").read_text()

@@ -3,7 +3,9 @@
 import numpy as np
 import pytest
 
-from precompute import curvature, directions, microbrdf, shadows, visibility
+from precompute.visibility.shadows import curvature, ellipses as shadows
+from precompute import directions, visibility
+from precompute.core import microbrdf
 from precompute.transport import Transport, heightfield_lookup
 
 

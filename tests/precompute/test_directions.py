@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 
 from precompute import directions
-from precompute.errors import InputError
+from precompute.core.errors import InputError
 
 SETS = [(d, m) for d in ("sphere", "hemisphere") for m in ("fibonacci", "hammersley")]
 

@@ -3,8 +3,10 @@
 import numpy as np
 import pytest
 
-from precompute import directions, gonio, microbrdf, visibility
-from precompute.errors import InputError
+from precompute import directions, visibility
+from precompute.measure import gonio
+from precompute.core import microbrdf
+from precompute.core.errors import InputError
 
 
 def test_flat_lambertian_plane_is_albedo_over_pi_everywhere():

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from precompute.errors import InputError, LoomlightError
+from precompute.core.errors import InputError, LoomlightError
 from precompute.geometry import heightfields as hf
 
 OIIO = pytest.importorskip("OpenImageIO")

@@ -6,7 +6,7 @@ import time
 import numpy as np
 import pytest
 
-from precompute.errors import InputError
+from precompute.core.errors import InputError
 from precompute.geometry.implicit import FREUDENTHAL_TETRAHEDRA, implicit_mesh
 from precompute.geometry.knit import KnitSpec, build_knit
 from precompute.geometry.tile import ClothTile, YarnCurve

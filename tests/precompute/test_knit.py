@@ -3,18 +3,8 @@
 import numpy as np
 import pytest
 
-from precompute.errors import InputError
-from precompute.geometry.knit import (
-    SEGMENTS_PER_STITCH,
-    STITCHES,
-    KnitSpec,
-    bezier_samples,
-    build_knit,
-    knit_clearance,
-    segment_role,
-    stitch_layout,
-    stitch_skeleton,
-)
+from precompute.core.errors import InputError
+from precompute.geometry.knit import SEGMENTS_PER_STITCH, STITCHES, KnitSpec, bezier_samples, build_knit, knit_clearance, segment_role, stitch_layout, stitch_skeleton
 from precompute.geometry.tile import ClothTile, YarnCurve
 
 ROLES = [segment_role(s) for s in range(SEGMENTS_PER_STITCH)]

@@ -8,7 +8,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from precompute import bundle, directions, meshgonio, meshvis, pipeline, presets, regions
+from precompute import bundle, directions, bake as pipeline, presets
+from precompute.measure import meshgonio
+from precompute.visibility import mesh as meshvis
+from precompute.directions import regions
 from precompute.geometry.tile import MeshTile
 
 REPO = Path(__file__).resolve().parents[2]
@@ -45,7 +48,7 @@ def bake(tmp_path, discretization, products=("brdf",), bounces=1, name="b", **kw
 
 def reference(discretization):
     """The same surface, visibility and shadow fractions computed directly (independent of the bundle)."""
-    from precompute.surface import prepare_mesh
+    from precompute.surfaces import prepare_mesh
 
     mesh, _ = prepare_mesh(two_material_sheet())
     surf = meshgonio.build_surface(mesh, discretization, resolution=16)
@@ -131,8 +134,8 @@ def run_cli(*args):
 
 @pytest.mark.parametrize("products", [("brdf",), ("brdf", "btf")])
 def test_inspect_and_contact_sheet_of_mesh_bundles(tmp_path, products):
-    from precompute import contact_sheet
-    from precompute.images import read_image
+    from precompute.bundle import contact_sheet
+    from precompute.core.images import read_image
 
     path = bake(tmp_path, "vertices", products=products, name="cs")
     r = run_cli("inspect", path)

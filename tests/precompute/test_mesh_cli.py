@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from precompute import bundle, meshio
+from precompute import bundle, tilefiles as meshio
 from precompute.geometry.tile import MeshTile
 
 REPO = Path(__file__).resolve().parents[2]

@@ -3,8 +3,9 @@
 import numpy as np
 import pytest
 
-from precompute import directions, meshgonio
-from precompute.errors import InputError
+from precompute import directions
+from precompute.measure import meshgonio
+from precompute.core.errors import InputError
 from precompute.geometry.tile import MeshTile
 
 GREY = [((0.8, 0.8, 0.8), 0.0, 20.0, "phong")]
@@ -117,7 +118,7 @@ def test_albedo_one_reflects_at_most_what_arrives():
 
 def test_flux_scale_removes_the_gain_of_smooth_normals():
     """The smooth normals of a coarse bumpy sheet over-count a light's flux; the scale is its inverse."""
-    from precompute.surface import prepare_mesh
+    from precompute.surfaces import prepare_mesh
 
     mesh, _ = prepare_mesh(sheet(12))  # area-weighted vertex normals computed by prepare_mesh
     g = meshgonio.TileRays(mesh)

@@ -8,8 +8,8 @@ import struct
 import numpy as np
 import pytest
 
-from precompute import meshio
-from precompute.errors import InputError
+from precompute import tilefiles as meshio
+from precompute.core.errors import InputError
 from precompute.geometry.tile import ClothTile, MeshTile, Strand, YarnCurve
 from precompute.geometry.yarn import polyline_curve, tube_mesh
 

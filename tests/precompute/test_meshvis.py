@@ -3,9 +3,10 @@
 import numpy as np
 import pytest
 
-from precompute import directions, meshvis, surface, visibility
+from precompute import directions, surfaces as surface, visibility
+from precompute.visibility import mesh as meshvis
 from precompute.geometry.tile import MeshTile
-from precompute.raycast import TileScene
+from precompute.core.raycast import TileScene
 from precompute.visibility import heightfield_mesh
 
 

@@ -19,10 +19,10 @@ import numpy as np
 import OpenImageIO as oiio
 import pytest
 
-from precompute import cli, meshio, presets
-from precompute.errors import InputError
+from precompute import cli, tilefiles as meshio, presets
+from precompute.core.errors import InputError
 from precompute.geometry.tile import ClothTile, MeshTile
-from precompute.images import read_image
+from precompute.core.images import read_image
 
 REPO = Path(__file__).resolve().parents[2]
 ALL = presets.bundled()

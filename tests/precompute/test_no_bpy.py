@@ -43,7 +43,7 @@ SCRIPT = textwrap.dedent(r"""
         importlib.import_module(info.name)
         modules.append(info.name)
 
-    from precompute import pipeline, presets, bundle
+    from precompute import bake as pipeline, presets, bundle
     from precompute.cli import main
 
     preset = presets.from_dict({
@@ -80,6 +80,6 @@ def test_precompute_imports_and_bakes_without_bpy():
     } | {"precompute." + ".".join(p.parent.relative_to(REPO / "precompute").parts)
          for p in (REPO / "precompute").rglob("__init__.py") if p.parent != REPO / "precompute"}
     assert expected <= set(report["modules"]), expected - set(report["modules"])
-    assert {"precompute.pipeline", "precompute.bundle", "precompute.cli",
+    assert {"precompute.bake", "precompute.bundle", "precompute.cli",
             "precompute.geometry.heightfields"} <= set(report["modules"])
     assert {"height", "normals", "visibility", "shadow_ellipses", "brdf"} <= set(report["products"])

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from precompute import presets
-from precompute.errors import InputError, LoomlightError, PresetError
+from precompute.core.errors import InputError, LoomlightError, PresetError
 from precompute.geometry import heightfields as hf
 
 BUNDLED = presets.bundled()

@@ -7,7 +7,7 @@ import pytest
 
 pytest.importorskip("embreex")
 
-from precompute.errors import InputError
+from precompute.core.errors import InputError
 from precompute.geometry.rasterize import rasterize
 from precompute.geometry.tile import MeshTile
 from precompute.geometry.weave import WeaveSpec, build_weave

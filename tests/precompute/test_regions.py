@@ -5,8 +5,10 @@ import time
 import numpy as np
 import pytest
 
-from precompute import directions, meshvis, regions, surface, visibility
-from precompute.errors import InputError
+from precompute import directions, surfaces as surface, visibility
+from precompute.visibility import mesh as meshvis
+from precompute.directions import regions
+from precompute.core.errors import InputError
 from precompute.geometry.tile import MeshTile
 from precompute.visibility import heightfield_mesh
 

@@ -3,8 +3,9 @@
 import numpy as np
 import pytest
 
-from precompute import directions, presets, shadows, visibility
-from precompute.shadows import ShadowEllipses, ellipse_inside
+from precompute import directions, presets, visibility
+from precompute.visibility.shadows import ellipses as shadows
+from precompute.visibility.shadows.ellipses import ShadowEllipses, ellipse_inside
 
 
 def weave_vis(n_dirs=128):

@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from precompute import surface
-from precompute.errors import InputError
+from precompute import surfaces as surface
+from precompute.core.errors import InputError
 from precompute.geometry.tile import MeshTile
 from precompute.visibility import heightfield_mesh, heightfield_normals
 

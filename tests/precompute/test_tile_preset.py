@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from precompute import meshio, presets
-from precompute.errors import InputError, PresetError
+from precompute import tilefiles as meshio, presets
+from precompute.core.errors import InputError, PresetError
 
 BASE = """
 schema = 1
@@ -89,7 +89,7 @@ def test_too_few_materials_for_the_faces(tmp_path, weave_mesh):
 
 
 def test_bake_a_tile_preset(tmp_path, weave_mesh):
-    from precompute import bundle, pipeline
+    from precompute import bundle, bake as pipeline
 
     text = BASE.format(file="tile.ply", extra="") + """
 [bake]

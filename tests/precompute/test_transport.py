@@ -3,7 +3,10 @@
 import numpy as np
 import pytest
 
-from precompute import directions, microbrdf, pathtracer, shadows, visibility
+from precompute import directions, visibility
+from precompute.core import microbrdf
+from precompute.measure import pathtracer
+from precompute.visibility.shadows import ellipses as shadows
 from precompute.transport import Transport, heightfield_lookup
 
 
@@ -104,7 +107,9 @@ def test_several_views_share_one_transport():
 
 # ---------------------------------------------------------------- mesh tiles (chapter 7)
 
-from precompute import mesh_pathtracer, meshvis, surface  # noqa: E402
+from precompute.measure import mesh_pathtracer
+from precompute.visibility import mesh as meshvis
+from precompute import surfaces as surface  # noqa: E402
 from precompute.geometry.tile import MeshTile  # noqa: E402
 from precompute.transport import table_from_taps  # noqa: E402
 

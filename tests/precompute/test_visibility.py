@@ -3,9 +3,10 @@
 import numpy as np
 import pytest
 
-from precompute import directions, shadows, visibility
-from precompute.errors import InputError
-from precompute.raycast import TileScene
+from precompute import directions, visibility
+from precompute.visibility.shadows import ellipses as shadows
+from precompute.core.errors import InputError
+from precompute.core.raycast import TileScene
 
 
 def grid(n, m=None):

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from precompute.errors import InputError
+from precompute.core.errors import InputError
 from precompute.geometry.checks import is_watertight_modulo_period, periodicity_error, yarn_separation
 from precompute.geometry.patterns import pattern_from_spec
 from precompute.geometry.tile import ClothTile

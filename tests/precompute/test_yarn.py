@@ -5,20 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from precompute.errors import InputError
+from precompute.core.errors import InputError
 from precompute.geometry.checks import is_watertight_modulo_period, periodicity_error, weld_modulo_period
 from precompute.geometry.tile import ClothTile, Strand
-from precompute.geometry.yarn import (
-    YarnSpec,
-    bezier_points,
-    cloth_mesh,
-    frames,
-    ply_radius,
-    polyline_curve,
-    sweep,
-    tube_mesh,
-)
-from precompute.schema import record_problems
+from precompute.geometry.yarn import YarnSpec, bezier_points, cloth_mesh, frames, ply_radius, polyline_curve, sweep, tube_mesh
+from precompute.core.schema import record_problems
 
 L = 4.0
 

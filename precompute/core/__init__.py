@@ -1,0 +1,2 @@
+"""Shared basics: errors, progress, texels, vectors, ray casting (embreex), images (OpenImageIO),
+schema records and the micro BRDF every transport uses."""
