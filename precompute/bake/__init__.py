@@ -145,17 +145,6 @@ def _resample(height: np.ndarray, ids: np.ndarray, size: int):
     return height[np.ix_(ri, ci)], ids[np.ix_(ri, ci)]
 
 
-def _table_directions(n: int) -> np.ndarray:
-    """(n,3) Fibonacci hemisphere directions of a BRDF table axis, n >= 1.
-
-    The table needs only the vectors, not a triangulated set (which needs
-    n >= 3), so 1 or 2 lights/views are allowed as the settings promise.
-    """
-    if n >= 3:
-        return dirmod.hemisphere(n, "fibonacci").vectors
-    return dirmod._fibonacci(n, True)
-
-
 def _lights(settings) -> np.ndarray:
     l = np.asarray(settings.lights, dtype=np.float64).reshape(-1, 3)
     return l / np.linalg.norm(l, axis=1, keepdims=True)
@@ -289,8 +278,8 @@ def run_job(job: BakeJob, out, *, force: bool = False, progress: Progress = None
         hb, ib = _resample(h, np.asarray(job.material_ids), BRDF_MAX_RESOLUTION)
         vis_b = vis if hb.shape == h.shape else visibility.heightfield(hb, e, dset, job.periodic, threads=threads)
         brdf_b = microbrdf.from_materials(ib, job.materials)
-        lights = _table_directions(int(s.brdf_lights))
-        views = _table_directions(int(s.brdf_views))
+        lights = dirmod.table_directions(int(s.brdf_lights))
+        views = dirmod.table_directions(int(s.brdf_views))
         table_brdf = gonio.heightfield_brdf(vis_b, brdf_b, lights, views, bounces=int(s.bounces),
                                             progress=stage("brdf"))
         timings["brdf"] = time.perf_counter() - t0
@@ -540,7 +529,7 @@ def _mesh_samples(job: MeshBakeJob) -> int:
         return int(job.resolution) ** 2
     n = int(job.mesh.n_vertices)
     if job.max_edge:
-        from ..surfaces import face_areas
+        from ..core.vectors import face_areas
 
         area = float(face_areas(job.mesh.vertices, job.mesh.faces).sum())
         n = max(n, int(2 * area / (float(job.max_edge) ** 2 * 0.433)))

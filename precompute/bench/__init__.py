@@ -30,6 +30,7 @@ from ..core import microbrdf
 from ..visibility.shadows import ellipses as shadows
 from ..core.raycast import default_threads
 from ..transport import Transport, heightfield_lookup
+from .timing import best_of
 
 #: Thesis Table 6.1 (seconds): S_i, shadows, software scattering pass.
 THESIS_6_1 = {
@@ -43,15 +44,6 @@ TARGETS = {"weave_si": 0.5, "weave_shadows": 0.3, "weave_pass": 0.05, "throughpu
 WORKLOADS = (("corduroy", "corduroy.toml"), ("plaid", "plaid.toml"), ("weave", "weave-128.toml"))
 
 
-def _best(fn, repeat: int):
-    """(best seconds, last result) of ``repeat`` calls."""
-    best = np.inf
-    out = None
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        out = fn()
-        best = min(best, time.perf_counter() - t0)
-    return best, out
 
 
 def _tile(preset_file: str):
@@ -76,8 +68,8 @@ def throughput(repeat: int) -> dict:
     n_rays = len(o) * len(dset)
     origins = np.broadcast_to(o, (len(dset),) + o.shape).reshape(-1, 3)
     dirs = np.repeat(dset.vectors, len(o), axis=0)
-    t_raw, _ = _best(lambda: scene.raw(origins, dirs), repeat)
-    t_ours, _ = _best(lambda: visibility.heightfield(h, e, dset, tile.periodic, scene=scene), repeat)
+    t_raw, _ = best_of(lambda: scene.raw(origins, dirs), repeat)
+    t_ours, _ = best_of(lambda: visibility.heightfield(h, e, dset, tile.periodic, scene=scene), repeat)
     return {
         "rays": n_rays, "threads": default_threads(),
         "raw_embreex_rays_per_s": n_rays / t_raw, "visibility_rays_per_s": n_rays / t_ours,
@@ -94,14 +86,14 @@ def table_6_1(repeat: int) -> list:
     for name, fname in WORKLOADS:
         p, tile = _tile(fname)
         h, e = tile.height, np.asarray(tile.extent)
-        t_si, vis = _best(lambda: visibility.heightfield(h, e, dset, tile.periodic), repeat)
-        t_sh, _ = _best(lambda: shadows.ellipses(vis), repeat)
+        t_si, vis = best_of(lambda: visibility.heightfield(h, e, dset, tile.periodic), repeat)
+        t_sh, _ = best_of(lambda: shadows.ellipses(vis), repeat)
         brdf = microbrdf.from_materials(tile.material, p.materials)
         tr = Transport(heightfield_lookup(vis), brdf)
         lv = shadows.interpolated(vis, light)
         y0 = tr.sun(light, light_visibility=lv)
         scattering_pass(tr, y0, view)  # warm the per-view lobe cache, as a renderer would
-        t_pass, _ = _best(lambda: scattering_pass(tr, y0, view), repeat)
+        t_pass, _ = best_of(lambda: scattering_pass(tr, y0, view), repeat)
         th = THESIS_6_1[name]
         rows.append({
             "workload": name, "resolution": list(h.shape), "directions": len(dset),

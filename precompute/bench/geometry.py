@@ -20,19 +20,13 @@ import numpy as np
 
 from ..geometry.rasterize import rasterize
 from ..geometry.yarn import YarnSpec, cloth_mesh
+from .timing import best_of
 
 #: Targets in seconds (2 cores).
 TARGETS = {"generate_s": 1.0, "rasterize_s": 0.5}
 RESOLUTION = 256
 
 
-def _best(fn, repeat: int):
-    best, out = np.inf, None
-    for _ in range(max(1, int(repeat))):
-        t0 = time.perf_counter()
-        out = fn()
-        best = min(best, time.perf_counter() - t0)
-    return best, out
 
 
 #: Yarn of the benchmark tile, and the sampling that gives about 200k triangles.
@@ -65,8 +59,8 @@ def run_geometry(repeat: int = 3) -> dict:
         tiles.append(tile)
         return cloth_mesh(tile, sides=8)
 
-    t_gen, mesh = _best(gen, repeat)
-    t_ras, res = _best(lambda: rasterize(mesh, RESOLUTION), repeat)
+    t_gen, mesh = best_of(gen, repeat)
+    t_ras, res = best_of(lambda: rasterize(mesh, RESOLUTION), repeat)
     return {
         "workload": label,
         "strands": len(tiles[-1].strands),

@@ -40,6 +40,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .timing import best_of
+
 #: Thesis Table 7.1, model 7.8(c) (64×64, 128 directions, 32 regions): seconds.
 THESIS_7_1 = {"model": "7.8(c)", "size": "64x64", "scattering_s": 39.0, "shadows_s": 92.0}
 #: Thesis Table 7.2 (40 views × 40 lights): total seconds.
@@ -60,13 +62,6 @@ CYCLES_REFERENCE = 2048
 CYCLES_TILES = 5
 
 
-def _best(fn, repeat: int):
-    best, out = np.inf, None
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        out = fn()
-        best = min(best, time.perf_counter() - t0)
-    return best, out
 
 
 def _workload():
@@ -104,9 +99,9 @@ def table_7_1(mesh, repeat: int) -> dict:
         vis = meshvis.surface_visibility(surf, dset, scene=scene)
         return vis, meshvis.surface_lookup(surf, vis)
 
-    t_scat, (vis, table) = _best(scattering, repeat)
+    t_scat, (vis, table) = best_of(scattering, repeat)
     centres = regions.region_centres(N_REGIONS)
-    t_shad, _ = _best(lambda: regions.ShadowFractions.fit(vis, centres), repeat)
+    t_shad, _ = best_of(lambda: regions.ShadowFractions.fit(vis, centres), repeat)
     return {
         "preset": PRESET, "samples": int(surf.n_samples), "faces": int(surf.mesh.n_faces),
         "directions": N_DIRECTIONS, "regions": N_REGIONS,
@@ -130,7 +125,7 @@ def table_7_2(preset, mesh, repeat: int) -> dict:
         b = btfmod.simulate_btf(mesh, None, BTF_VIEWS, BTF_LIGHTS, res=BTF_RES, gonio=g)
         return t1 - t0, b, g
 
-    t_total, (t_setup, b, g) = _best(run, repeat)
+    t_total, (t_setup, b, g) = best_of(run, repeat)
     return {
         "views": BTF_VIEWS, "lights": BTF_LIGHTS, "resolution": BTF_RES, "bounces": BOUNCES,
         "samples": int(g.surface.n_samples), "total_s": t_total, "setup_s": t_setup,

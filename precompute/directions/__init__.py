@@ -359,7 +359,7 @@ def make(n: int, domain: str = "sphere", method: str = "fibonacci") -> Direction
     if n < least:
         raise InputError(f"a {domain} direction set needs at least {least} directions, got {n}")
     hemi = domain == "hemisphere"
-    vectors = _fibonacci(int(n), hemi) if method == "fibonacci" else _hammersley(int(n), hemi)
+    vectors = fibonacci_vectors(int(n), hemi) if method == "fibonacci" else _hammersley(int(n), hemi)
     return _build(vectors, domain, method)
 
 
@@ -440,10 +440,29 @@ def _from_z_phi(z: np.ndarray, phi: np.ndarray) -> np.ndarray:
     return v / np.linalg.norm(v, axis=-1, keepdims=True)
 
 
-def _fibonacci(n: int, hemi: bool) -> np.ndarray:
+def fibonacci_vectors(n: int, hemi: bool) -> np.ndarray:
+    """(n,3) float64 Fibonacci-spiral unit vectors over the hemisphere (z > 0) or the sphere.
+
+    The bare vectors, for any n >= 1 (a triangulated :class:`DirectionSet`
+    needs n >= 3 on the hemisphere, n >= 4 on the sphere).
+    """
     i = np.arange(n, dtype=np.float64)
     z = 1.0 - (i + 0.5) / n if hemi else 1.0 - (2.0 * i + 1.0) / n
     return _from_z_phi(z, np.mod(i * _GOLDEN_ANGLE, 2.0 * math.pi))
+
+
+def table_directions(n: int, sphere: bool = False) -> np.ndarray:
+    """(n,3) float64 Fibonacci directions of a BRDF/BTF table axis over the hemisphere (or sphere).
+
+    The same vectors as :func:`hemisphere` / :func:`sphere` where those
+    exist, and the bare spiral for the 1–3 directions a table may also ask for.
+    """
+    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
+        raise InputError(f"number of table directions must be a whole number >= 1, got {n!r}")
+    n = int(n)
+    if sphere:
+        return globals()["sphere"](n).vectors if n >= 4 else fibonacci_vectors(n, False)
+    return hemisphere(n).vectors if n >= 3 else fibonacci_vectors(n, True)
 
 
 def _radical_inverse2(i: np.ndarray) -> np.ndarray:

@@ -50,6 +50,7 @@ from typing import Optional
 
 import numpy as np
 
+from ..core.vectors import face_cross
 from ..core.errors import InputError
 from .tile import ClothTile, MeshTile, YarnCurve
 
@@ -291,7 +292,7 @@ def marching_tetrahedra(field: np.ndarray, material: np.ndarray, step, z0):
     fallback = pb - pa  # inside -> outside
     g = np.where(gn > 1e-12, g / np.maximum(gn, 1e-300), fallback / np.linalg.norm(fallback, axis=1, keepdims=True))
     # orient: normal from the tetrahedron's inside corners towards its outside corners
-    nrm = np.cross(verts[faces[:, 1]] - verts[faces[:, 0]], verts[faces[:, 2]] - verts[faces[:, 0]])
+    nrm = face_cross(verts, faces)
     k_in = np.where(cnt[T] >= 1, cnt[T], 1)
     cidx = np.arange(4)
     w_in = (cidx[None, :] < k_in[:, None]).astype(float)

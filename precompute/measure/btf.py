@@ -33,7 +33,8 @@ from typing import Optional
 import numpy as np
 
 from ..core.errors import InputError
-from .meshgonio import DEFAULT_RESOLUTION, MeshGonio, check_directions, ray_grid, table_directions
+from ..directions import table_directions
+from .meshgonio import DEFAULT_RESOLUTION, MeshGonio, check_directions, ray_grid
 from ..core.progress import Progress, report, scaled
 from ..core.texels import bilinear_taps
 

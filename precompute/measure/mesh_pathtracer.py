@@ -26,6 +26,7 @@ from ..visibility.mesh import MAX_REENTRIES, mesh_scene
 from ..core.microbrdf import MicroBRDF
 from .pathtracer import ReferenceResult, _cosine_directions
 from ..core.progress import Progress, report
+from ..core.vectors import face_normals, normalized_or
 from ..surfaces import Surface
 
 
@@ -117,10 +118,7 @@ def render(
         w = np.stack([1 - bary[:, 0] - bary[:, 1], bary[:, 0], bary[:, 1]], 1)
         n = np.einsum("rk,rkc->rc", w, vn[fc])
         ln = np.linalg.norm(n, axis=1, keepdims=True)
-        vv = mesh.vertices
-        fn = np.cross(vv[fc[:, 1]] - vv[fc[:, 0]], vv[fc[:, 2]] - vv[fc[:, 0]])
-        fn /= np.maximum(np.linalg.norm(fn, axis=1, keepdims=True), 1e-300)
-        n = np.where(ln > 1e-9, n / np.maximum(ln, 1e-300), fn)
+        n = normalized_or(n, face_normals(mesh.vertices, fc))
         return n, mats.take(mesh.face_material[face])
 
     sample = np.repeat(sel, samples)

@@ -79,6 +79,8 @@ from ..core.errors import InputError
 from .gonio import BRDFTable
 from ..core.microbrdf import MicroBRDF, from_materials, lobe_from_cosines
 from ..core.progress import Progress, report, scaled
+from ..core.vectors import face_areas, face_normals
+from ..directions import table_directions
 
 #: Default rays per side of the ray grid of one period.
 DEFAULT_RESOLUTION = 64
@@ -221,16 +223,14 @@ class TileRays:
         self.z_ref = 0.5 * (self.z_lo + self.z_hi)
         extent = max(float(self.period.max()), float(self.z_hi - self.z_lo))
         self.eps = 1e-5 * extent
-        fn = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])
-        fl = np.linalg.norm(fn, axis=1)
-        self.face_normals = fn / np.where(fl > 0, fl, 1.0)[:, None]
+        self.face_normals = face_normals(v, f)
         self.vertex_normals = None if mesh.normals is None else np.asarray(mesh.normals, np.float64)
         #: Renormalized smooth normals at a 16-point quadrature of every triangle, (F,P,3) float32,
         #: and the triangle areas (see :meth:`flux_scale`).
         self._quad = None
         if self.vertex_normals is not None:
             self._quad = (smooth_quadrature(v, f, self.vertex_normals, self.face_normals),
-                          0.5 * fl)
+                          face_areas(v, f))
 
     # ---------------------------------------------------------------- rays
     def trace_view(self, view, points: np.ndarray) -> ViewRays:
@@ -1080,16 +1080,6 @@ def build_surface(mesh, discretization: str = "atlas", *, resolution: int = 64, 
     if discretization in ("vertices", "vertex"):
         return surfmod.vertex_surface(mesh, max_edge=max_edge)
     raise InputError(f"unknown discretization {discretization!r}; use atlas or vertices")
-
-
-def table_directions(n: int, sphere: bool = False) -> np.ndarray:
-    """(n,3) Fibonacci directions of a BRDF/BTF table axis over the hemisphere (or sphere)."""
-    from .. import directions as dirmod
-
-    n = _positive_int(n, "number of table directions")
-    if sphere:
-        return dirmod.sphere(n).vectors if n >= 4 else dirmod._fibonacci(n, False)
-    return dirmod.hemisphere(n).vectors if n >= 3 else dirmod._fibonacci(n, True)
 
 
 def check_directions(lights, views, sphere: bool):

@@ -39,6 +39,7 @@ from ..core.errors import InputError
 from ..geometry.tile import MeshTile
 from ..core.progress import Progress, report
 from ..core.texels import bilinear_taps, nearest_texel
+from ..core.vectors import face_areas, face_cross, face_normals
 
 #: Relative tolerance (of the tile size) for welding periodic twins and
 #: detecting degenerate triangles.
@@ -244,13 +245,6 @@ def periodic_twins(mesh: MeshTile, tol: float) -> np.ndarray:
     return np.asarray(remap, dtype=np.int64)
 
 
-def face_areas(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
-    """(F,) float64 triangle areas."""
-    v = np.asarray(vertices, dtype=np.float64)
-    f = np.asarray(faces, dtype=np.int64)
-    return 0.5 * np.linalg.norm(np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]]), axis=1)
-
-
 def vertex_normals(vertices: np.ndarray, faces: np.ndarray, twins: Optional[np.ndarray] = None) -> np.ndarray:
     """Area-weighted smooth vertex normals, (V,3) float32 unit.
 
@@ -260,7 +254,7 @@ def vertex_normals(vertices: np.ndarray, faces: np.ndarray, twins: Optional[np.n
     """
     v = np.asarray(vertices, dtype=np.float64)
     f = np.asarray(faces, dtype=np.int64)
-    fn = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])  # length = 2·area
+    fn = face_cross(v, f)  # length = 2·area
     key = np.arange(len(v)) if twins is None else np.asarray(twins)
     acc = np.zeros((len(v), 3))
     for k in range(3):
@@ -752,8 +746,7 @@ def atlas_surface(mesh: MeshTile, resolution: int = 64, *, uv: str = "auto", gut
     nrm = np.einsum("tk,tkc->tc", wb, m.normals.astype(np.float64)[fc])
     ln = np.linalg.norm(nrm, axis=1)
     # Interpolated normals that cancel (opposite normals at a fold): the face normal.
-    fn = np.cross(vs[fc[:, 1]] - vs[fc[:, 0]], vs[fc[:, 2]] - vs[fc[:, 0]])
-    fn /= np.maximum(np.linalg.norm(fn, axis=1, keepdims=True), 1e-300)
+    fn = face_normals(vs, fc)
     nrm = np.where((ln > 1e-6)[:, None], nrm / np.maximum(ln, 1e-300)[:, None], fn)
     # Tangent: dP/du of the face, orthogonalized against the normal.
     cu = face_uv[np.maximum(texel_face, 0)]

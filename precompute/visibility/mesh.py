@@ -40,6 +40,7 @@ import numpy as np
 from ..core.errors import InputError
 from ..core.progress import Progress, report
 from ..core.raycast import TileScene
+from ..core.vectors import face_cross
 from ..surfaces import Surface
 from ..transport import LookupTable, solid_angles, table_from_taps
 
@@ -269,9 +270,7 @@ def surface_lookup(surface: Surface, vis: SurfaceVisibility, importance: Optiona
 def back_face_hits(surface: Surface, vis: SurfaceVisibility) -> np.ndarray:
     """(N,T) bool: the ray hit a triangle from behind (⟨d_i, n_face⟩ > 0, geometric normal)."""
     m = surface.mesh
-    v = np.asarray(m.vertices, dtype=np.float64)
-    f = np.asarray(m.faces, dtype=np.int64)
-    fn = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])
+    fn = face_cross(m.vertices, m.faces)
     out = np.zeros(vis.face.shape, bool)
     di, si = np.nonzero(vis.face >= 0)
     if len(di):

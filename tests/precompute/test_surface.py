@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from precompute import surfaces as surface
+from precompute.core import vectors
 from precompute.core.errors import InputError
 from precompute.geometry.tile import MeshTile
 from precompute.visibility import heightfield_mesh, heightfield_normals
@@ -76,7 +77,7 @@ def test_vertex_table_merges_periodic_twins_and_has_smooth_normals():
     h = bumpy()
     s = surface.vertex_surface(hf_tile(h))
     assert s.kind == "vertices" and s.shape == (24 * 24,)
-    assert np.allclose(s.area.sum(), surface.face_areas(s.mesh.vertices, s.mesh.faces).sum())
+    assert np.allclose(s.area.sum(), vectors.face_areas(s.mesh.vertices, s.mesh.faces).sum())
     # Entries sit at texel centres; normals agree with the heightfield's central differences.
     hn = heightfield_normals(h, (1.0, 1.0)).reshape(-1, 3)
     j = np.floor(s.positions[:, 0] * 24).astype(int) % 24
@@ -90,7 +91,7 @@ def test_refinement_splits_long_edges_without_cracks():
     r = surface.refine(m, 0.05)
     e = surface._edge_lengths(r.vertices, r.faces)
     assert e.max() <= 0.05 + 1e-12
-    assert np.isclose(surface.face_areas(r.vertices, r.faces).sum(), surface.face_areas(m.vertices, m.faces).sum(),
+    assert np.isclose(vectors.face_areas(r.vertices, r.faces).sum(), vectors.face_areas(m.vertices, m.faces).sum(),
                       rtol=0.02)
     # No T-junctions: open edges only at the tile border, and they still match (prepare_mesh passes).
     surface.prepare_mesh(r)
