@@ -37,7 +37,7 @@ $(VENV311)/.installed: requirements.txt
 	@test -n "$(PYTHON311)" || { echo "error: Python 3.11 not found on PATH or through pyenv" >&2; exit 2; }
 	test -x $(PY311) || $(PYTHON311) -m venv $(VENV311)
 	$(PY311) -m pip install --quiet --upgrade pip
-	$(PY311) -m pip install --quiet -r requirements.txt pytest==9.2.0
+	$(PY311) -m pip install --quiet -r requirements.txt pytest==9.2.0 hypothesis==6.170.15
 	touch $@
 
 $(VENV45)/.installed: requirements-bpy45.txt

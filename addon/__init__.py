@@ -1,5 +1,8 @@
 """Loomlight's Blender layer: everything that imports bpy.
 
+``ops/`` operators · ``ui/`` panels and menus · ``data/`` settings, bundles
+and tile objects · ``nodes/`` node-group builders and the materials using them.
+
 Each module listed in :data:`MODULES` defines ``classes = (...)`` (registered
 in order, unregistered in reverse) and may define ``menus``: pairs of a menu
 class name in ``bpy.types`` and a draw function appended to it. Registration
@@ -9,12 +12,12 @@ and the error re-raised, so a failed enable leaves nothing behind either.
 
 import bpy
 
-from . import jobs, operators, tiles
-from . import bake_ops, bundles, lod, materials, nodes_common, nodes_heightfield, panels, properties
+from .data import relocate, settings
+from .ops import add_tile, bake, bake_heightfield, jobs, load_bundle, materials
+from .ui import menus, panels
 
-#: Modules in registration order.
-MODULES = (jobs, operators, tiles,
-           properties, nodes_common, nodes_heightfield, lod, bundles, materials, bake_ops, panels)
+#: Modules in registration order: settings before what reads them, menus after their operators.
+MODULES = (bake_heightfield, add_tile, settings, load_bundle, materials, bake, panels, menus)
 
 # What register() did, undone by unregister() in reverse (makes both repeatable).
 _registered_classes: list[type] = []
@@ -35,14 +38,18 @@ def register() -> None:
                 menu = getattr(bpy.types, menu_name)
                 menu.append(draw)
                 _appended_menus.append((menu, draw))
+        # Moved bundles are found (or reported) whenever a file is opened.
+        bpy.app.handlers.load_post.append(relocate.on_load_post)
     except BaseException:
         unregister()
         raise
 
 
 def unregister() -> None:
-    """Cancel running jobs, remove menu entries, unregister classes in reverse order."""
+    """Cancel running jobs, remove the load handler and menu entries, unregister classes in reverse order."""
     jobs.cancel_all()
+    while relocate.on_load_post in bpy.app.handlers.load_post:
+        bpy.app.handlers.load_post.remove(relocate.on_load_post)
     while _appended_menus:
         menu, draw = _appended_menus.pop()
         menu.remove(draw)

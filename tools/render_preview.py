@@ -62,9 +62,10 @@ def main(argv=None) -> int:
 
     _import_addon()
     import bpy
-    from loomlight.addon import materials
+    from loomlight.addon.nodes import materials
     from loomlight.precompute import bundle
     from loomlight.precompute.core.errors import LoomlightError
+    from loomlight.workers import cycles_scene
 
     t0 = time.perf_counter()
     bpy.ops.wm.read_homefile(use_empty=True)
@@ -73,11 +74,9 @@ def main(argv=None) -> int:
     scene.render.resolution_x = scene.render.resolution_y = args.size
     scene.render.resolution_percentage = 100
     scene.eevee.taa_render_samples = args.samples
-    scene.view_settings.view_transform = 'Standard'
+    cycles_scene.standard_view(scene)
     scene.render.image_settings.file_format = 'PNG'
-    world = bpy.data.worlds.new("Studio")
-    world.node_tree.nodes["Background"].inputs[0].default_value = (0.05, 0.055, 0.065, 1.0)
-    scene.world = world
+    cycles_scene.world(scene, "Studio", color=(0.05, 0.055, 0.065), strength=1.0)
 
     obj = cushion(bpy)
     bpy.ops.mesh.primitive_plane_add(size=12.0, location=(0.0, 0.0, -0.4))
@@ -86,16 +85,11 @@ def main(argv=None) -> int:
     floor_mat.node_tree.nodes["Principled BSDF"].inputs["Base Color"].default_value = (0.35, 0.33, 0.3, 1.0)
     floor.data.materials.append(floor_mat)
 
-    sun = bpy.data.objects.new("Key", bpy.data.lights.new("Key", 'SUN'))
-    sun.data.energy = 3.5
-    sun.data.angle = math.radians(3.0)
+    sun = cycles_scene.sun(scene, "Key", energy=3.5, angle=math.radians(3.0))
     sun.rotation_euler = (math.radians(50.0), 0.0, math.radians(35.0))
-    scene.collection.objects.link(sun)
-    fill = bpy.data.objects.new("Fill", bpy.data.lights.new("Fill", 'SUN'))
-    fill.data.energy = 0.8
+    fill = cycles_scene.sun(scene, "Fill", energy=0.8, angle=math.radians(0.526))  # Blender's default angle
     fill.data.color = (0.7, 0.8, 1.0)
     fill.rotation_euler = (math.radians(65.0), 0.0, math.radians(-140.0))
-    scene.collection.objects.link(fill)
 
     cam = bpy.data.objects.new("Camera", bpy.data.cameras.new("Camera"))
     scene.collection.objects.link(cam)

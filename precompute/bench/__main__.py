@@ -1,7 +1,7 @@
-"""``python -m precompute.bench``: see :mod:`precompute.bench`."""
+"""``python -m precompute.bench``: see :mod:`precompute.bench.main`."""
 
 import sys
 
-from . import main
+from .main import main
 
 sys.exit(main())

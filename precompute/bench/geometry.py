@@ -4,9 +4,7 @@ Measures (best of ``repeat`` runs, on the cores this process may use):
 
 * generation of a fibre-level jersey tile — knit skeleton, iterated yarn sweep
   (2 plies × 16 fibres, split at the leg/loop material changes: 128 strands)
-  and the 8-sided tube mesh, about 200k triangles; target <= 1 s. Where the
-  knit module is not available, a plain weave with the same yarn
-  (4 yarns × 32 fibres = 128 strands) stands in;
+  and the 8-sided tube mesh, about 200k triangles; target <= 1 s;
 * rasterization of that mesh to a 256² heightfield with the multi-crossing
   count; target <= 0.5 s.
 """
@@ -14,55 +12,34 @@ Measures (best of ``repeat`` runs, on the cores this process may use):
 from __future__ import annotations
 
 import sys
-import time
 
-import numpy as np
-
+from ..geometry.knit import KnitSpec, build_knit
 from ..geometry.rasterize import rasterize
-from ..geometry.yarn import YarnSpec, cloth_mesh
-from .timing import best_of
+from ..geometry.tube import cloth_mesh
+from ..geometry.yarn import YarnSpec
+from .timing import best_of, targets_line
 
 #: Targets in seconds (2 cores).
 TARGETS = {"generate_s": 1.0, "rasterize_s": 0.5}
 RESOLUTION = 256
-
-
-
-
 #: Yarn of the benchmark tile, and the sampling that gives about 200k triangles.
-_YARN = dict(plies=2, fibres_per_ply=16, ply_twist=1.0, fibre_twist=2.0)
-
-
-def _workload():
-    """(label, build() -> ClothTile) of the benchmark tile: the jersey when the knit module exists."""
-    try:
-        from ..geometry.knit import KnitSpec, build_knit
-    except ImportError:  # knit module not there yet
-        build_knit = None
-    if build_knit is not None:
-        yarn = YarnSpec(samples_per_radius=8.0, **_YARN)
-        return "jersey (2 plies x 16 fibres)", lambda: build_knit(KnitSpec(stitch="jersey"), yarn)
-    from ..geometry.weave import WeaveSpec, build_weave
-
-    yarn = YarnSpec(samples_per_radius=10.0, **_YARN)
-    return ("plain weave (2 plies x 16 fibres; knit module not available)",
-            lambda: build_weave(WeaveSpec(pattern="plain"), yarn))
+YARN = YarnSpec(plies=2, fibres_per_ply=16, ply_twist=1.0, fibre_twist=2.0, samples_per_radius=8.0)
+WORKLOAD = "jersey (2 plies x 16 fibres)"
 
 
 def run_geometry(repeat: int = 3) -> dict:
     """Geometry figures as a dict (seconds, counts, targets met)."""
-    label, build = _workload()
     tiles = []
 
     def gen():
-        tile = build()
+        tile = build_knit(KnitSpec(stitch="jersey"), YARN)
         tiles.append(tile)
         return cloth_mesh(tile, sides=8)
 
     t_gen, mesh = best_of(gen, repeat)
     t_ras, res = best_of(lambda: rasterize(mesh, RESOLUTION), repeat)
     return {
-        "workload": label,
+        "workload": WORKLOAD,
         "strands": len(tiles[-1].strands),
         "triangles": int(mesh.n_faces),
         "vertices": int(mesh.n_vertices),
@@ -87,4 +64,4 @@ def print_geometry(res: dict, out=sys.stdout) -> None:
     print(f"  rasterize {res['resolution']}^2:              {r:7.3f} s   target {TARGETS['rasterize_s']:.1f} s "
           f"({r / TARGETS['rasterize_s']:.2f} of it)", file=out)
     print(f"  multi-crossing fraction: {res['multi_crossing']:.3f}", file=out)
-    print("targets: " + ", ".join(f"{k}: {'met' if v else 'MISSED'}" for k, v in res["targets"].items()), file=out)
+    print(targets_line(res["targets"]), file=out)

@@ -20,8 +20,11 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import bundle as bundlemod
+from ..core import atomic
+from ..core.images import write_image
+from ..core.signals import deferred_cancel
 from ..visibility.shadows import ellipses as shadows
+from .reader import Bundle, open as open_bundle
 
 PANEL = 160
 LABEL = 30
@@ -57,7 +60,7 @@ def _panel_image(img: np.ndarray) -> np.ndarray:
     return out
 
 
-def _sample_image(b: bundlemod.Bundle, values: np.ndarray) -> np.ndarray:
+def _sample_image(b: Bundle, values: np.ndarray) -> np.ndarray:
     """Per-sample values (T,C) of a mesh bundle as an image: its atlas, or the vertex-table layout."""
     s = b.surface
     v = np.asarray(values).reshape(s.n_samples, -1)
@@ -70,7 +73,7 @@ def _sample_image(b: bundlemod.Bundle, values: np.ndarray) -> np.ndarray:
     return out.reshape(-1, w, v.shape[1])
 
 
-def mesh_panels(b: bundlemod.Bundle) -> list[tuple[str, np.ndarray]]:
+def mesh_panels(b: Bundle) -> list[tuple[str, np.ndarray]]:
     """The panels of a mesh bundle (see the module notes)."""
     out = []
     radiance = []
@@ -113,7 +116,7 @@ def mesh_panels(b: bundlemod.Bundle) -> list[tuple[str, np.ndarray]]:
     return out
 
 
-def panels(b: bundlemod.Bundle) -> list[tuple[str, np.ndarray]]:
+def panels(b: Bundle) -> list[tuple[str, np.ndarray]]:
     """(title, bottom-up display image (H,W,3) in [0,1]) for each panel of the sheet."""
     if b.is_mesh:
         return mesh_panels(b)
@@ -152,11 +155,47 @@ def panels(b: bundlemod.Bundle) -> list[tuple[str, np.ndarray]]:
     return out
 
 
-def write(bundle_path, png_path) -> Path:
-    """Write the contact sheet of a bundle to ``png_path``; returns the path."""
-    import OpenImageIO as oiio
+def check_output(png_path) -> Path:
+    """Check, before any work, that a contact sheet can be written at ``png_path``.
 
-    b = bundlemod.open(bundle_path)
+    See :func:`precompute.core.atomic.check_file` (also removes stale
+    temporary siblings of the sheet left by killed runs).
+
+    Returns
+    -------
+    Path
+        The absolute path that will be written (a symlink's target).
+    """
+    return atomic.check_file(png_path)
+
+
+def write(bundle_path, png_path) -> Path:
+    """Write the contact sheet of a bundle to ``png_path`` atomically; returns the path.
+
+    Parameters
+    ----------
+    bundle_path : str or os.PathLike
+        ``NAME.loom``.
+    png_path : str or os.PathLike
+        The PNG to write (replaced whole, or left as it was on an error).
+
+    Returns
+    -------
+    Path
+        ``png_path``.
+
+    Raises
+    ------
+    BundleError
+        The bundle cannot be read.
+    WriteError
+        The PNG cannot be written (``cannot write PATH: REASON``).
+    """
+    with deferred_cancel():  # a cancel inside nanobind's type set-up aborts the process
+        import OpenImageIO as oiio
+
+    target = check_output(png_path)
+    b = open_bundle(bundle_path)
     items = panels(b)
     cols = min(COLUMNS, len(items))
     rows = int(np.ceil(len(items) / cols))
@@ -184,11 +223,10 @@ def write(bundle_path, png_path) -> Path:
         r, c = divmod(n, cols)
         oiio.ImageBufAlgo.render_text(buf, c * cw + PAD, title_h + r * ch + PAD + 16, title, 13, "",
                                       (0.9, 0.9, 0.9))
-    out = Path(png_path)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    buf.set_write_format("uint8")
-    if not buf.write(str(out)):
-        from ..core.errors import InputError
-
-        raise InputError(f"cannot write {out}: {buf.geterror()}")
-    return out
+    # Written through write_image (not ImageBuf.write, which reports a PNG truncated by a full disk as written).
+    pixels = np.asarray(buf.get_pixels(oiio.FLOAT), np.float32).reshape(canvas.shape)
+    try:
+        write_image(str(target), pixels[::-1], dtype="uint8")
+    except atomic.WriteError as exc:
+        raise atomic.WriteError(png_path, exc.why) from None
+    return Path(png_path)

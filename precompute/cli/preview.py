@@ -1,44 +1,75 @@
-"""A quick Cycles picture of a tile: a 3 × 3 patch seen from 45°.
+"""``preview PRESET --out TILE.png [--size 256] [--samples 16] [--force]``: a quick Cycles picture of a tile.
 
-This is the only backend module that uses Blender, and only inside
-:func:`render`: ``bpy`` is imported there, so ``precompute`` still imports
-and runs without it (``python -m precompute preview`` reports a one-line
-error where ``bpy`` is missing). The scene is built in a new, separate
-``bpy.data`` scene and removed again afterwards, so calling it inside a
-running Blender leaves the open file as it was.
+A 3 × 3 patch of the tile seen from 45°, rendered by Cycles. ``precompute``
+never imports ``bpy``: :func:`render` sends the mesh and the materials to
+the Blender-side worker ``workers/preview.py`` in a subprocess of the same
+interpreter (:mod:`precompute.core.blender_worker`), so where that
+interpreter has no ``bpy`` the command prints one line
+(``error: preview needs Blender's Python module bpy …``, exit 2) and writes
+nothing. SIGINT/SIGTERM are passed on to the worker: exit 130, no PNG.
+It is a command-line feature for an interpreter with the PyPI ``bpy``
+module: Blender's own bundled Python (``sys.executable`` inside Blender)
+cannot import ``bpy`` in a subprocess.
 
 The picture is a look at the geometry and the preset colours, not a bake:
 materials are Principled BSDFs with the preset albedo as base colour, a
-roughness from the Phong exponent and a specular level from ``specular``;
-one sun and a uniform sky light it; Cycles on the CPU, few samples, no
-denoising, view transform Standard.
+roughness from the Phong exponent and a specular level from ``specular``
+(:func:`principled_values`).
 """
 
 from __future__ import annotations
 
 import math
+import tempfile
+import time
 from pathlib import Path
 from typing import Optional, Sequence
 
 import numpy as np
 
+from .. import presets
+from ..core import atomic
+from ..core.blender_worker import run_worker
+from ..core.images import check_written
 from ..core.errors import InputError
 from ..geometry.tile import MeshTile
+from ..tilefiles import Staging
+from .options import job_written, refuse_existing
 
-__all__ = ["render", "principled_values", "TILES"]
-
-#: The patch is TILES × TILES copies of the tile.
-TILES = 3
-_PREFIX = "loomlight-preview"
+__all__ = ["add_parser", "run", "render", "principled_values"]
 
 
-def _bpy():
-    try:
-        import bpy
-    except ImportError as exc:
-        raise InputError(f"preview needs Blender's Python module bpy (pip install bpy, or run inside "
-                         f"Blender): {exc}") from None
-    return bpy
+def add_parser(sub) -> None:
+    """Add the ``preview`` parser to ``sub`` (argparse subparsers)."""
+    p = sub.add_parser("preview", help="render a 3x3 patch of a preset's tile with Cycles (needs bpy)")
+    p.add_argument("preset", metavar="PRESET.toml", help="preset file or bundled preset name")
+    p.add_argument("--out", required=True, metavar="TILE.png", help="PNG to write")
+    p.add_argument("--size", type=int, default=256, help="picture width and height in pixels (default 256)")
+    p.add_argument("--samples", type=int, default=16, help="Cycles samples per pixel (default 16)")
+    p.add_argument("--force", action="store_true", help="replace an existing picture")
+
+
+def run(args) -> int:
+    """Check the flags, render the preset's tile and print one line; returns the exit status."""
+    out = Path(args.out)
+    if out.suffix.lower() != ".png":
+        raise InputError(f"--out {out}: the preview is a PNG; use a .png file name")
+    atomic.check_file(out)  # folder, directory, dangling symlink: refused before any work
+    if not 16 <= args.size <= 2048:
+        raise InputError(f"--size must be in 16..2048, got {args.size}")
+    if not 1 <= args.samples <= 4096:
+        raise InputError(f"--samples must be in 1..4096, got {args.samples}")
+    refuse_existing([out], args.force)
+    t0 = time.perf_counter()
+    preset = presets.load(presets.find(args.preset))
+    mesh = preset.mesh()
+    _, tiles = render_tiles(mesh, preset.materials, out, size=args.size, samples=args.samples,
+                            seed=preset.bake.seed)
+    job_written()
+    print(f"wrote {out}: {args.size}×{args.size} Cycles preview of {preset.name!r}, "
+          f"{mesh.n_faces} triangles × {tiles} tiles, "
+          f"{args.samples} samples ({time.perf_counter() - t0:.2f} s)")
+    return 0
 
 
 def principled_values(material) -> dict:
@@ -62,7 +93,7 @@ def principled_values(material) -> dict:
 
 def render(mesh: MeshTile, materials: Sequence, out, *, size: int = 256, samples: int = 16,
            seed: int = 0, threads: Optional[int] = None) -> Path:
-    """Render a 3 × 3 patch of ``mesh`` with Cycles and write a PNG.
+    """Render a 3 × 3 patch of ``mesh`` with Cycles (in a Blender worker) and write a PNG.
 
     Parameters
     ----------
@@ -86,15 +117,21 @@ def render(mesh: MeshTile, materials: Sequence, out, *, size: int = 256, samples
     Returns
     -------
     Path
-        ``out``.
+        ``out``, absolute.
 
     Raises
     ------
     InputError
-        ``bpy`` is missing, bad sizes, or the PNG cannot be written.
+        This interpreter has no ``bpy``, bad sizes, or the PNG cannot be written.
+    CancelledError
+        SIGINT/SIGTERM arrived while rendering (nothing is written).
     """
-    from ..tilefiles import Staging
+    return render_tiles(mesh, materials, out, size=size, samples=samples, seed=seed, threads=threads)[0]
 
+
+def render_tiles(mesh: MeshTile, materials: Sequence, out, *, size: int = 256, samples: int = 16,
+                 seed: int = 0, threads: Optional[int] = None) -> tuple[Path, int]:
+    """:func:`render`, also returning how many copies of the tile the picture shows (9, or 1)."""
     if not (isinstance(size, int) and 16 <= size <= 2048):
         raise InputError(f"--size must be an integer in 16..2048, got {size!r}")
     if not (isinstance(samples, int) and 1 <= samples <= 4096):
@@ -102,170 +139,14 @@ def render(mesh: MeshTile, materials: Sequence, out, *, size: int = 256, samples
     if mesh.n_faces == 0:
         raise InputError(f"mesh {mesh.name!r} has no faces to preview")
     out = Path(out).absolute()
-    if not out.parent.is_dir():  # Blender would create the folder
-        raise InputError(f"cannot write {out}: no such folder {out.parent}")
-    bpy = _bpy()
-    created: list = []
-    scene = bpy.data.scenes.new(_PREFIX)
-    try:
-        _build_scene(bpy, scene, mesh, materials, created)
-        _settings(scene, size, samples, seed, threads)
-        with Staging() as stage:
-            tmp = stage.temp(out)
-            bpy.ops.render.render(write_still=False, scene=scene.name)
-            result = bpy.data.images.get("Render Result")
-            if result is None:
-                raise InputError("Cycles produced no render result")
-            result.save_render(str(tmp), scene=scene)
-            if not tmp.is_file():
-                raise InputError(f"cannot write {out}")
-    finally:
-        _cleanup(bpy, scene, created)
-    return out
-
-
-def _build_scene(bpy, scene, mesh: MeshTile, materials, created: list) -> None:
-    data = bpy.data.meshes.new(_PREFIX)
-    created.append(data)
-    data.from_pydata(mesh.vertices.tolist(), [], mesh.faces.tolist())
-    n_ids = mesh.material_count
-    for k in range(max(n_ids, 1)):
-        mat = bpy.data.materials.new(f"{_PREFIX}-{k}")
-        created.append(mat)
-        _principled(mat, materials[k] if k < len(materials) else None)
-        data.materials.append(mat)
-    data.polygons.foreach_set("material_index", mesh.face_material.astype(np.int32))
-    data.shade_smooth()
-    data.update()
-
-    px, py = (float(mesh.period[0]), float(mesh.period[1])) if mesh.period is not None else (None, None)
-    lo, hi = mesh.vertices.min(0), mesh.vertices.max(0)
-    if px is None:
-        px, py = float(hi[0] - lo[0]) or 1.0, float(hi[1] - lo[1]) or 1.0
-        offsets = [(0, 0)]
-        centre = (lo + hi) / 2
-    else:
-        offsets = [(i, j) for j in range(-1, TILES - 1) for i in range(-1, TILES - 1)]
-        centre = np.array([lo[0] + (hi[0] - lo[0]) / 2, lo[1] + (hi[1] - lo[1]) / 2, (lo[2] + hi[2]) / 2])
-        # one period around the middle tile's centre
-        centre[0], centre[1] = px / 2, py / 2
-    for i, j in offsets:
-        obj = bpy.data.objects.new(f"{_PREFIX}-{i}-{j}", data)
-        created.append(obj)
-        obj.location = (i * px, j * py, 0.0)
-        scene.collection.objects.link(obj)
-
-    # Camera: orthographic, 45° down, looking along +y; the square frame shows
-    # cloth only (the patch's edges stay outside).
-    cam_data = bpy.data.cameras.new(_PREFIX)
-    created.append(cam_data)
-    cam_data.type = "ORTHO"
-    tilt = math.radians(45.0)
-    reach = (3.0 if mesh.period is not None else 1.05)
-    cam_data.ortho_scale = float(min(0.8 * reach * px, 0.8 * reach * py * math.cos(tilt))
-                                 if mesh.period is not None else 1.2 * max(px, py))
-    height = float(hi[2] - lo[2])
-    dist = 4.0 * max(px, py, height, 1e-3)
-    cam_data.clip_start = dist * 1e-3
-    cam_data.clip_end = dist * 10.0
-    cam = bpy.data.objects.new(_PREFIX + "-camera", cam_data)
-    created.append(cam)
-    cz = float(centre[2])
-    cam.location = (float(centre[0]), float(centre[1]) - dist * math.sin(tilt), cz + dist * math.cos(tilt))
-    cam.rotation_euler = (tilt, 0.0, 0.0)
-    scene.collection.objects.link(cam)
-    scene.camera = cam
-
-    sun_data = bpy.data.lights.new(_PREFIX + "-sun", "SUN")
-    created.append(sun_data)
-    sun_data.energy = 2.0
-    sun_data.angle = math.radians(3.0)
-    sun = bpy.data.objects.new(_PREFIX + "-sun", sun_data)
-    created.append(sun)
-    sun.rotation_euler = (math.radians(40.0), math.radians(0.0), math.radians(-35.0))
-    scene.collection.objects.link(sun)
-
-    world = bpy.data.worlds.new(_PREFIX)
-    created.append(world)
-    if world.node_tree is None:  # Blender < 5 (5.x always has the tree; use_nodes is deprecated there)
-        world.use_nodes = True
-    bg = world.node_tree.nodes.get("Background")
-    if bg is None:
-        bg = world.node_tree.nodes.new("ShaderNodeBackground")
-        out = world.node_tree.nodes.new("ShaderNodeOutputWorld")
-        world.node_tree.links.new(bg.outputs[0], out.inputs[0])
-    bg.inputs["Color"].default_value = (0.55, 0.65, 0.85, 1.0)
-    bg.inputs["Strength"].default_value = 0.35
-    scene.world = world
-
-
-def _principled(mat, spec) -> None:
-    if mat.node_tree is None:  # Blender < 5
-        mat.use_nodes = True
-    nodes = mat.node_tree.nodes
-    bsdf = nodes.get("Principled BSDF")
-    if bsdf is None:
-        nodes.clear()
-        bsdf = nodes.new("ShaderNodeBsdfPrincipled")
-        out = nodes.new("ShaderNodeOutputMaterial")
-        mat.node_tree.links.new(bsdf.outputs[0], out.inputs[0])
-    if spec is None:
-        values = {"base_color": (0.5, 0.5, 0.5), "roughness": 0.5, "specular_level": 0.2}
-    else:
-        values = principled_values(spec)
-    bsdf.inputs["Base Color"].default_value = (*values["base_color"], 1.0)
-    bsdf.inputs["Roughness"].default_value = values["roughness"]
-    bsdf.inputs["Specular IOR Level"].default_value = values["specular_level"]
-    mat.diffuse_color = (*values["base_color"], 1.0)
-
-
-def _settings(scene, size: int, samples: int, seed: int, threads: Optional[int]) -> None:
-    r = scene.render
-    r.engine = "CYCLES"
-    r.resolution_x = r.resolution_y = size
-    r.resolution_percentage = 100
-    r.film_transparent = False
-    if threads:
-        r.threads_mode = "FIXED"
-        r.threads = int(threads)
-    r.image_settings.file_format = "PNG"
-    r.image_settings.color_mode = "RGB"
-    r.image_settings.color_depth = "8"
-    scene.view_settings.view_transform = "Standard"
-    scene.view_settings.look = "None"
-    scene.view_settings.exposure = 0.0
-    scene.view_settings.gamma = 1.0
-    c = scene.cycles
-    c.device = "CPU"
-    c.samples = samples
-    c.use_adaptive_sampling = False
-    c.use_denoising = False
-    c.seed = int(seed)
-    c.max_bounces = 4
-    c.diffuse_bounces = 2
-    c.glossy_bounces = 2
-    c.transmission_bounces = 0
-    c.transparent_max_bounces = 0
-    c.volume_bounces = 0
-    c.caustics_reflective = False
-    c.caustics_refractive = False
-    if hasattr(c, "use_auto_tile"):
-        c.use_auto_tile = False
-
-
-def _cleanup(bpy, scene, created: list) -> None:
-    """Remove the preview scene and every datablock made for it."""
-    collections = {
-        "Object": bpy.data.objects, "Mesh": bpy.data.meshes, "Material": bpy.data.materials,
-        "Camera": bpy.data.cameras, "SunLight": bpy.data.lights, "World": bpy.data.worlds,
-    }
-    if scene.name in bpy.data.scenes:
-        bpy.data.scenes.remove(scene)
-    for block in reversed(created):
-        try:
-            kind = type(block).__name__
-            coll = collections.get(kind, bpy.data.lights if "Light" in kind else None)
-            if coll is not None and block.name in coll:
-                coll.remove(block)
-        except ReferenceError:
-            pass
+    atomic.check_file(out)
+    period = np.full(2, np.nan) if mesh.period is None else np.asarray(mesh.period, np.float64)
+    arrays = {"vertices": np.asarray(mesh.vertices, np.float64), "faces": np.asarray(mesh.faces, np.int64),
+              "face_material": np.asarray(mesh.face_material, np.int32), "period": period}
+    with Staging() as stage, tempfile.TemporaryDirectory(prefix="loomlight-preview-") as folder:
+        tmp = stage.temp(out)
+        params = {"out": str(tmp), "shown": str(out), "size": size, "samples": samples, "seed": int(seed),
+                  "threads": int(threads or 0), "materials": [principled_values(m) for m in materials]}
+        result = run_worker("preview", folder, params, arrays, what="preview")
+        check_written(tmp, out)  # Blender may report a PNG cut short by a full disk as saved
+    return out, int(result["tiles"])

@@ -1,2 +1,2 @@
 """Shared basics: errors, progress, texels, vectors, ray casting (embreex), images (OpenImageIO),
-schema records and the micro BRDF every transport uses."""
+atomic outputs (temporary siblings, stale-sibling cleanup), signals (holding a cancel back), schema records and the micro BRDF every transport uses."""

@@ -13,19 +13,35 @@ from typing import Optional, Sequence
 
 import numpy as np
 
+from .atomic import WriteError, reason, replacing
 from .errors import InputError
+from .signals import deferred_cancel
 
+#: The last bytes of every complete PNG: the IEND chunk's type and CRC.
+_PNG_END = b"IEND\xaeB`\x82"
 _TYPES = {"half": "half", "float": "float", "uint8": "uint8", "uint16": "uint16"}
 
 
 def _oiio():
-    import OpenImageIO as oiio
+    with deferred_cancel():  # a cancel inside nanobind's type set-up aborts the process
+        import OpenImageIO as oiio
 
     return oiio
 
 
-def _one_line(message: str) -> str:
-    """OpenImageIO error text (often several lines) as one line for an InputError."""
+def one_line(message: str) -> str:
+    """OpenImageIO error text (often several lines) as one line for an InputError.
+
+    Parameters
+    ----------
+    message : str
+        E.g. ``oiio.geterror()``.
+
+    Returns
+    -------
+    str
+        The non-blank lines, stripped and joined by ``"; "``.
+    """
     return "; ".join(line.strip() for line in str(message).splitlines() if line.strip())
 
 
@@ -43,6 +59,8 @@ def write_image(
     ----------
     path : str
         Output file; the format follows the extension (.exr, .png, .tif).
+        Written atomically; a symlink is replaced by a file (callers resolve
+        links with :func:`~precompute.core.atomic.output_target`).
     array : (H,W) or (H,W,C) array
         Pixel data, row 0 at the bottom. For uint8/uint16 outputs, floats in
         [0, 1] are quantized.
@@ -52,6 +70,12 @@ def write_image(
         Channel names (EXR), e.g. ``["R", "G", "B"]`` or ``["Y"]``.
     attributes : dict, optional
         Extra string/number metadata stored in the header.
+
+    Raises
+    ------
+    WriteError
+        The file cannot be written (``cannot write PATH: REASON``); an
+        existing file is left as it was.
     """
     oiio = _oiio()
     a = np.asarray(array)
@@ -76,16 +100,97 @@ def write_image(
     spec.attribute("DateTime", "")
     for k, v in (attributes or {}).items():
         spec.attribute(k, v)
-    out = oiio.ImageOutput.create(path)
+    with replacing(path) as tmp:
+        _write_spec(oiio, str(tmp), path, spec, data)
+
+
+def _write_spec(oiio, tmp: str, shown: str, spec, data: np.ndarray) -> None:
+    """Write ``data`` with ``spec`` to ``tmp``; any OpenImageIO error raises :class:`WriteError` naming ``shown``."""
+    out = oiio.ImageOutput.create(tmp)
     if out is None:
-        raise InputError(f"cannot write {path}: {_one_line(oiio.geterror())}")
+        raise WriteError(shown, first_line(oiio.geterror()) or "unknown image format")
+    opened = False
     try:
-        if not out.open(path, spec):
-            raise InputError(f"cannot write {path}: {_one_line(out.geterror())}")
-        if not out.write_image(data):
-            raise InputError(f"cannot write {path}: {_one_line(out.geterror())}")
+        opened = out.open(tmp, spec)
+        ok = opened and out.write_image(data)
+        err = out.geterror()
     finally:
-        out.close()
+        closed = out.close() if opened else True
+    err = err or (out.geterror() if not closed else "")
+    if not ok or not closed or err:
+        raise WriteError(shown, _disk_reason(tmp) or first_line(err) or "the image library reported a failure")
+
+
+def _disk_reason(path: str) -> str:
+    """Why the disk refuses more bytes at the end of ``path`` ("File too large", "No space left …"), or ""."""
+    try:
+        with open(path, "ab") as f:
+            f.write(b"\0" * 65536)
+            f.flush()
+            os.fsync(f.fileno())
+    except OSError as exc:
+        return reason(exc)
+    return ""
+
+
+def first_line(message: str) -> str:
+    """The first non-blank line of an OpenImageIO error text (they repeat one cause per row).
+
+    Parameters
+    ----------
+    message : str
+
+    Returns
+    -------
+    str
+        Stripped; empty when ``message`` is blank.
+    """
+    return next((line.strip() for line in str(message).splitlines() if line.strip()), "")
+
+
+def check_written(path, shown) -> None:
+    """Check that the image file ``path``, written by someone else (Blender), decodes whole.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The file just written (a temporary sibling).
+    shown : str or os.PathLike
+        The output as the user named it, for the message.
+
+    Raises
+    ------
+    WriteError
+        The file is missing, cut short (a full disk) or does not decode.
+    """
+    oiio = _oiio()
+    if str(path).lower().endswith(".png") and not _ends_with(path, _PNG_END):
+        # Checked before decoding: libpng prints its own complaint about a cut-short file.
+        raise WriteError(shown, _disk_reason(str(path)) or "the written PNG is incomplete")
+    inp = oiio.ImageInput.open(str(path))
+    if inp is None:
+        raise WriteError(shown, _disk_reason(str(path)) or first_line(oiio.geterror()) or "nothing was written")
+    try:
+        spec = inp.spec()
+        data = inp.read_image(0, 0, 0, spec.nchannels, "float")
+        err = inp.geterror()
+    finally:
+        inp.close()
+    if data is None or err:
+        raise WriteError(shown, _disk_reason(str(path)) or f"the written image is incomplete ({first_line(err)})")
+
+
+def _ends_with(path, tail: bytes) -> bool:
+    """Whether the file ``path`` ends with the bytes ``tail`` (False where it cannot be read)."""
+    try:
+        with open(path, "rb") as f:
+            f.seek(0, os.SEEK_END)
+            if f.tell() < len(tail):
+                return False
+            f.seek(-len(tail), os.SEEK_END)
+            return f.read() == tail
+    except OSError:
+        return False
 
 
 def read_image(path: str, *, normalize_integers: bool = True) -> np.ndarray:
@@ -107,14 +212,14 @@ def read_image(path: str, *, normalize_integers: bool = True) -> np.ndarray:
         raise InputError(f"{path}: no such file")
     inp = oiio.ImageInput.open(path)
     if inp is None:
-        raise InputError(f"{path}: cannot read image ({_one_line(oiio.geterror()) or 'unknown format'})")
+        raise InputError(f"{path}: cannot read image ({one_line(oiio.geterror()) or 'unknown format'})")
     try:
         spec = inp.spec()
         if spec.width <= 0 or spec.height <= 0:
             raise InputError(f"{path}: empty image")
         data = inp.read_image(0, 0, 0, spec.nchannels, "float")
         if data is None:
-            raise InputError(f"{path}: cannot read image ({_one_line(inp.geterror())})")
+            raise InputError(f"{path}: cannot read image ({one_line(inp.geterror())})")
     finally:
         inp.close()
     a = np.asarray(data, dtype=np.float32).reshape(spec.height, spec.width, spec.nchannels)
@@ -126,7 +231,7 @@ def image_info(path: str) -> dict:
     oiio = _oiio()
     inp = oiio.ImageInput.open(path)
     if inp is None:
-        raise InputError(f"{path}: cannot read image ({_one_line(oiio.geterror())})")
+        raise InputError(f"{path}: cannot read image ({one_line(oiio.geterror())})")
     try:
         s = inp.spec()
         return {

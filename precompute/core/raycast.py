@@ -23,6 +23,7 @@ import numpy as np
 
 from .errors import InputError
 from .progress import Progress, report
+from .signals import deferred_cancel
 
 #: Copies per axis of a periodic tile in the scene (odd: the origin's copy is central).
 REPLICAS = 3
@@ -103,8 +104,9 @@ class TileScene:
 
     def __init__(self, vertices, faces, period=None, origin=None, robust: bool = True,
                  replicas: int = REPLICAS):
-        from embreex import rtcore_scene
-        from embreex.mesh_construction import TriangleMesh
+        with deferred_cancel():  # an extension's import must not be split by a cancel
+            from embreex import rtcore_scene
+            from embreex.mesh_construction import TriangleMesh
 
         v = np.asarray(vertices, dtype=np.float64)
         f = np.asarray(faces, dtype=np.int64)
@@ -208,7 +210,7 @@ class TileScene:
             raise InputError("origins and directions must both be (R,3)")
         n = len(o)
         if max_reentries is None:
-            max_reentries = self._default_reentries(d)
+            max_reentries = self.default_reentries(d)
         hit, dist, pos, face, bary, reent = _empty_hits(n)
         bounds = [(s, min(n, s + chunk)) for s in range(0, n, chunk)]
         if not bounds:
@@ -258,7 +260,7 @@ class TileScene:
         """
         d = np.asarray(direction, dtype=np.float64)
         if max_reentries is None:
-            max_reentries = self._default_reentries(d[None])
+            max_reentries = self.default_reentries(d[None])
         o = np.asarray(origins, dtype=np.float32)
         n = len(o)
         hit = np.zeros(n, dtype=bool)
@@ -335,7 +337,19 @@ class TileScene:
             out = self.origin + np.mod(out - self.origin, self.period)
         return hit, dist.astype(np.float32, copy=False), out
 
-    def _default_reentries(self, d: np.ndarray) -> int:
+    def default_reentries(self, d: np.ndarray) -> int:
+        """Re-entries enough for any of the directions that is not exactly horizontal to cross the slab.
+
+        Parameters
+        ----------
+        d : (R,3) float64
+            Unit ray directions.
+
+        Returns
+        -------
+        int
+            0 for an isolated tile; 50 when every direction is horizontal; at most 10000.
+        """
         if not self.periodic:
             return 0
         dz = np.abs(d[:, 2])

@@ -15,7 +15,7 @@ import numbers
 import os
 from collections.abc import Mapping
 from dataclasses import MISSING, dataclass, field, fields
-from typing import Optional
+from typing import Callable, Optional
 
 import numpy as np
 
@@ -37,9 +37,9 @@ class Rule:
         ``"integer2"`` (two of them), ``"rgb"`` (three numbers),
         ``"direction"`` (three numbers, non-zero, z > 0; normalized),
         ``"directions"`` (a non-empty array of directions), ``"matrix01"`` (a
-        rectangular non-empty 0/1 matrix) or ``"pattern"`` (a matrix01 or a
-        weave pattern name such as ``"twill 2/2"``, see
-        :func:`pattern_from_spec`).
+        rectangular non-empty 0/1 matrix) or ``"pattern"`` (a matrix01, or a
+        string that ``parse`` turns into one, e.g. a weave pattern name such
+        as ``"twill 2/2"``).
     lo, hi : float or None
         Bounds, applied to each number of the value.
     lo_open, hi_open : bool
@@ -48,6 +48,12 @@ class Rule:
         Allowed strings for ``"choice"``.
     doc : str
         One line for documentation.
+    parse : callable or None
+        For ``"pattern"``: ``str -> (R, C) 0/1 array``, raising
+        :class:`~precompute.core.errors.InputError` for an unknown name
+        (:func:`~precompute.geometry.patterns.pattern_from_spec`). It is passed
+        in by the record that declares the field, so this module needs no
+        knowledge of weaves.
     """
 
     kind: str
@@ -57,11 +63,12 @@ class Rule:
     hi_open: bool = False
     choices: tuple = ()
     doc: str = ""
+    parse: Optional[Callable] = None
 
 
-def param(default=MISSING, *, kind, lo=None, hi=None, lo_open=False, hi_open=False, choices=(), doc=""):
+def param(default=MISSING, *, kind, lo=None, hi=None, lo_open=False, hi_open=False, choices=(), doc="", parse=None):
     """A dataclass field carrying a :class:`Rule` (no default: the key is required)."""
-    rule = Rule(kind, lo, hi, lo_open, hi_open, tuple(choices), doc)
+    rule = Rule(kind, lo, hi, lo_open, hi_open, tuple(choices), doc, parse)
     return field(default=default, metadata={_RULE: rule})
 
 
@@ -97,11 +104,13 @@ def _fmt(v) -> str:
     return f"{float(v):.6g}"
 
 
-def _is_int(v) -> bool:
+def is_int(v) -> bool:
+    """True for a Python or numpy integer; False for booleans (``true`` is not a count in a preset)."""
     return isinstance(v, numbers.Integral) and not isinstance(v, (bool, np.bool_))
 
 
-def _is_real(v) -> bool:
+def is_real(v) -> bool:
+    """True for a Python or numpy real number, integers, NaN and infinities included; False for booleans."""
     return isinstance(v, numbers.Real) and not isinstance(v, (bool, np.bool_))
 
 
@@ -126,11 +135,11 @@ def _range_problem(rule: Rule, v) -> Optional[str]:
 def _number(rule: Rule, v, integer: bool):
     """(value, problem or None) for one number."""
     if integer:
-        if not _is_int(v):
+        if not is_int(v):
             return None, f"expected an integer, got {describe(v)}"
         v = int(v)
     else:
-        if not _is_real(v):
+        if not is_real(v):
             return None, f"expected a number, got {describe(v)}"
         v = float(v)
         if not math.isfinite(v):
@@ -200,7 +209,7 @@ def _matrix01(v):
         return None, [("", f"rows differ in length ({', '.join(map(str, lengths))}); the matrix must be rectangular")]
     for i, row in enumerate(v):
         for j, c in enumerate(row):
-            if not _is_int(c) or int(c) not in (0, 1):
+            if not is_int(c) or int(c) not in (0, 1):
                 problems.append((f"[{i}][{j}]", f"must be 0 or 1, got {describe(c)}"))
     if problems:
         more = [("", f"{len(problems) - 3} more entries are not 0 or 1")] if len(problems) > 3 else []
@@ -259,11 +268,9 @@ def coerce(rule: Rule, value):
     if kind == "matrix01":
         return _matrix01(value)
     if kind == "pattern":
-        if isinstance(value, str):
-            from ..geometry.patterns import pattern_from_spec  # weave names like "twill 2/2"
-
+        if isinstance(value, str) and rule.parse is not None:
             try:
-                return _matrix01(pattern_from_spec(value))
+                return _matrix01(rule.parse(value))
             except InputError as exc:
                 return None, [("", str(exc))]
         return _matrix01(value)
@@ -331,14 +338,37 @@ class Record:
     ``__post_init__`` coerces every field to its canonical form (tuples,
     floats, unit directions) or raises :class:`~precompute.core.errors.InputError`
     listing every problem; a class may add ``_cross_problems(values) ->
-    [(key, message)]`` for rules across fields.
+    [(key, message)]`` for rules across fields, and override :meth:`check`
+    for fields the rule kinds do not cover.
     """
 
     _label = "parameters"
 
+    @classmethod
+    def check(cls, values: Mapping, where: str = "") -> tuple:
+        """Check a mapping of this record's fields, collecting every problem.
+
+        Parameters
+        ----------
+        values : Mapping
+            Field values by name (e.g. a TOML table).
+        where : str
+            Key path for messages.
+
+        Returns
+        -------
+        values : dict
+            Canonical values of the fields that passed, defaults filled in.
+        problems : list of str
+            One line per problem; see :func:`record_problems`.
+        """
+        return record_problems(cls, values, where)
+
+    def _values_to_check(self) -> dict:
+        return {f.name: getattr(self, f.name) for f in fields(self)}
+
     def __post_init__(self):
-        values = {f.name: getattr(self, f.name) for f in fields(self)}
-        out, problems = record_problems(type(self), values)
+        out, problems = type(self).check(self._values_to_check())
         if problems:
             raise InputError(f"{self._label}: " + "; ".join(problems))
         for name, v in out.items():
@@ -347,3 +377,11 @@ class Record:
     def to_dict(self) -> dict:
         """Field values as plain TOML/JSON types (lists, not tuples)."""
         return {f.name: _plain(getattr(self, f.name)) for f in fields(self)}
+
+
+class OptionalRecord(Record):
+    """A :class:`Record` whose fields with default None may stay None (not checked then)."""
+
+    def _values_to_check(self) -> dict:
+        return {f.name: getattr(self, f.name) for f in fields(self)
+                if not (getattr(self, f.name) is None and f.default is None)}

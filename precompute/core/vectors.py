@@ -49,3 +49,21 @@ def normalized_or(vectors: np.ndarray, fallback: np.ndarray, eps: float = 1e-9) 
     v = np.asarray(vectors, dtype=np.float64)
     length = np.linalg.norm(v, axis=-1, keepdims=True)
     return np.where(length > eps, v / np.maximum(length, 1e-300), fallback)
+
+
+def unit_rows(vectors: np.ndarray, eps: float = 1e-12) -> np.ndarray:
+    """Vectors along the last axis scaled to unit length; (near) zero ones stay (near) zero.
+
+    Parameters
+    ----------
+    vectors : (..., 3) array_like of float
+    eps : float
+        Lengths below it divide by ``eps`` instead, so a vanishing vector
+        gives no NaN.
+
+    Returns
+    -------
+    (..., 3) float64
+    """
+    v = np.asarray(vectors, dtype=np.float64)
+    return v / np.maximum(np.linalg.norm(v, axis=-1, keepdims=True), eps)

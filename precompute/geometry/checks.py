@@ -10,7 +10,7 @@ import numpy as np
 
 from ..core.errors import InputError
 from .tile import ClothTile, MeshTile, YarnCurve
-from .yarn import bezier_points
+from .bezier import bezier_points
 
 __all__ = ["periodicity_error", "is_watertight_modulo_period", "weld_modulo_period", "boundary_edges",
            "yarn_separation", "min_distance"]

@@ -50,7 +50,7 @@ from typing import Optional
 
 import numpy as np
 
-from ..core.vectors import face_cross
+from ..core.vectors import face_cross, normalized_or, unit_rows
 from ..core.errors import InputError
 from .tile import ClothTile, MeshTile, YarnCurve
 
@@ -288,9 +288,7 @@ def marching_tetrahedra(field: np.ndarray, material: np.ndarray, step, z0):
     ga = grad[ti[tt, aa] % nx, tj[tt, aa] % ny, tk[tt, aa]]
     gb = grad[ti[tt, bb] % nx, tj[tt, bb] % ny, tk[tt, bb]]
     g = ga + s * (gb - ga)
-    gn = np.linalg.norm(g, axis=1, keepdims=True)
-    fallback = pb - pa  # inside -> outside
-    g = np.where(gn > 1e-12, g / np.maximum(gn, 1e-300), fallback / np.linalg.norm(fallback, axis=1, keepdims=True))
+    g = normalized_or(g, unit_rows(pb - pa), eps=1e-12)  # a vanishing gradient: the edge, inside -> outside
     # orient: normal from the tetrahedron's inside corners towards its outside corners
     nrm = face_cross(verts, faces)
     k_in = np.where(cnt[T] >= 1, cnt[T], 1)

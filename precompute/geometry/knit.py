@@ -56,12 +56,15 @@ from __future__ import annotations
 
 import math
 import numbers
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 import numpy as np
 
 from ..core.errors import InputError
+from ..core.limits import MAX_COORDINATE, MIN_EXTENT
 from ..core.schema import Record, param, record_problems
+from .bezier import bezier_points, min_curvature_radius
 from .tile import ClothTile, YarnCurve
+from .yarn import sweep
 
 __all__ = [
     "KnitSpec",
@@ -72,7 +75,6 @@ __all__ = [
     "build_knit",
     "knit_clearance",
     "segment_role",
-    "bezier_samples",
 ]
 
 STITCHES = ("jersey", "purl", "rib1x1", "rib2x2", "garter")
@@ -141,10 +143,13 @@ class KnitSpec(Record):
 
     _label = "knit"
     stitch: str = param("jersey", kind="choice", choices=STITCHES, doc="stitch pattern")
-    stitch_width: float = param(1.0, kind="number", lo=0.0, lo_open=True, doc="wale spacing (x), scene units")
-    stitch_height: float = param(0.8, kind="number", lo=0.0, lo_open=True, doc="course spacing (y), scene units")
-    loop_depth: float = param(0.3, kind="number", lo=0.0, lo_open=True, doc="z amplitude of the yarn centreline")
-    yarn_radius: float = param(0.1, kind="number", lo=0.0, lo_open=True, doc="yarn radius, scene units")
+    stitch_width: float = param(1.0, kind="number", lo=MIN_EXTENT, hi=MAX_COORDINATE,
+                                doc="wale spacing (x), scene units")
+    stitch_height: float = param(0.8, kind="number", lo=MIN_EXTENT, hi=MAX_COORDINATE,
+                                 doc="course spacing (y), scene units")
+    loop_depth: float = param(0.3, kind="number", lo=MIN_EXTENT, hi=MAX_COORDINATE,
+                              doc="z amplitude of the yarn centreline")
+    yarn_radius: float = param(0.1, kind="number", lo=MIN_EXTENT, hi=MAX_COORDINATE, doc="yarn radius, scene units")
     stitches: int = param(0, kind="integer", lo=0, hi=_MAX_STITCHES,
                           doc="tile width in stitches (multiple of the repeat; 0 = one repeat)")
     rows: int = param(0, kind="integer", lo=0, hi=_MAX_ROWS,
@@ -152,14 +157,6 @@ class KnitSpec(Record):
     leg_material: int = param(0, kind="integer", lo=0, doc="material id of the legs")
     loop_material: int = param(1, kind="integer", lo=0, doc="material id of the loop (head and sinker)")
     row_materials: tuple = field(default=(), metadata={"doc": "material ids cycled per row (optional)"})
-
-    def __post_init__(self):
-        values = {f.name: getattr(self, f.name) for f in fields(self)}
-        out, problems = self._check(values, "")
-        if problems:
-            raise InputError(f"{self._label}: " + "; ".join(problems))
-        for name, v in out.items():
-            object.__setattr__(self, name, v)
 
     @classmethod
     def problems(cls, values, where: str = "") -> list:
@@ -170,11 +167,11 @@ class KnitSpec(Record):
         :meth:`_cross_problems`) and also checks ``row_materials``, which
         the schema has no kind for. Returns one-line messages.
         """
-        return cls._check(values, where)[1]
+        return cls.check(values, where)[1]
 
     @classmethod
-    def _check(cls, values, where: str):
-        """(canonical values, problems) of a mapping of knit parameters."""
+    def check(cls, values, where: str = "") -> tuple:
+        """(canonical values, problems) of a mapping of knit parameters, ``row_materials`` included."""
         at = (lambda k: f"{where}.{k}" if where else k)
         values = dict(values)
         rm = values.pop("row_materials", ())
@@ -366,32 +363,6 @@ def _material_names(spec: KnitSpec) -> tuple:
     return tuple(names)
 
 
-def bezier_samples(curve: YarnCurve, n: int) -> np.ndarray:
-    """Points of every segment at ``n`` parameters ``0, 1/n, ..., (n-1)/n``.
-
-    Returns
-    -------
-    (S*n, 3) float64
-        The last point of the curve (``control[-1, 3]``) is not included.
-    """
-    u = np.arange(n) / n
-    b = np.stack([(1 - u) ** 3, 3 * u * (1 - u) ** 2, 3 * u * u * (1 - u), u ** 3], axis=1)  # (n,4)
-    return np.einsum("nk,skc->snc", b, curve.control).reshape(-1, 3)
-
-
-def _bezier_curvature_radius(curve: YarnCurve, n: int) -> float:
-    """Smallest radius of curvature of the curve, sampled ``n`` times per segment."""
-    c = curve.control
-    u = (np.arange(n) + 0.5) / n
-    d1 = 3 * np.einsum("nk,skc->snc", np.stack([(1 - u) ** 2, 2 * u * (1 - u), u * u], 1), c[:, 1:] - c[:, :-1])
-    dd = c[:, 2:] - 2 * c[:, 1:-1] + c[:, :-2]
-    d2 = 6 * np.einsum("nk,skc->snc", np.stack([1 - u, u], 1), dd)
-    cr = np.linalg.norm(np.cross(d1, d2), axis=-1)
-    sp = np.linalg.norm(d1, axis=-1)
-    kappa = cr / np.maximum(sp ** 3, 1e-300)
-    return float(1.0 / max(kappa.max(), 1e-300))
-
-
 def _continuation(c: YarnCurve, period, i: int):
     """How many curve lengths on the copy of ``c`` shifted by ``i`` periods in x lies, or None."""
     if i == 0:
@@ -434,7 +405,7 @@ def knit_clearance(curves, period, *, samples: int = 24) -> tuple:
     curves = list(curves)
     seg_pts, seg_arc, lengths = [], [], []
     for c in curves:
-        p = bezier_samples(c, samples)
+        p = bezier_points(c, samples, with_end=False)
         nxt = np.vstack([p[1:], p[:1] + (c.shift if c.shift is not None else 0.0)])
         step = np.linalg.norm(nxt - p, axis=1)
         if c.shift is None:
@@ -484,7 +455,7 @@ def knit_clearance(curves, period, *, samples: int = 24) -> tuple:
         i, j = (int(v) for v in B_ij[ib[m]])
         where = (f"yarn {ca.yarn} with itself" if ca is cb and not np.isnan(B_arc[ib[m], 0]) else
                  f"yarn {ca.yarn} and yarn {cb.yarn}" + (f" shifted ({i}, {j}) periods" if (i or j) else ""))
-    bend = min(_bezier_curvature_radius(c, samples) for c in curves)
+    bend = min(min_curvature_radius(c, samples) for c in curves)
     return best, where, bend
 
 
@@ -507,8 +478,6 @@ def build_knit(spec: KnitSpec, yarn=None, *, name: str = "knit") -> ClothTile:
         ``kind="knit"``; ``params`` holds the spec (``to_dict()``), the
         stitch layout and the role (``"leg"``/``"loop"``) of every segment.
     """
-    from .yarn import sweep  # the iterated sweep of 9.2.1 (plies, fibres), beside this module
-
     curves, period = stitch_skeleton(spec)
     strands = [s for c in curves for s in sweep(c, yarn)]
     roles = tuple(segment_role(s) for s in range(SEGMENTS_PER_STITCH))

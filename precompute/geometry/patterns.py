@@ -13,7 +13,7 @@ from typing import Optional
 import numpy as np
 
 from ..core.errors import InputError
-from ..core.schema import _is_int, _matrix01, describe, did_you_mean
+from ..core.schema import Rule, coerce, describe, did_you_mean, is_int
 
 
 def validate_pattern(pattern) -> np.ndarray:
@@ -34,14 +34,14 @@ def validate_pattern(pattern) -> np.ndarray:
     InputError
         Not 2-D, empty, ragged, or an entry other than 0/1.
     """
-    value, problems = _matrix01(pattern)
+    value, problems = coerce(Rule("matrix01"), pattern)
     if problems:
         raise InputError("; ".join(f"weave pattern{sub}: {msg}" for sub, msg in problems))
     return np.array(value, dtype=np.int8)
 
 
 def _positive_int(name: str, v, low: int = 1) -> int:
-    if not _is_int(v) or int(v) < low:
+    if not is_int(v) or int(v) < low:
         raise InputError(f"{name} must be an integer >= {low}, got {describe(v)}")
     return int(v)
 

@@ -27,14 +27,18 @@ period see all geometry, however far the yarns reach beyond it.
 
 from __future__ import annotations
 
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
 
 from ..core.errors import InputError
-from ..core.schema import _is_int
+from ..core.raycast import default_threads
+from ..core.schema import is_int
+from ..core.signals import deferred_cancel
 from .heightfields import HeightfieldTile, texel_centres
 from .tile import ClothTile, MeshTile
+from .tube import cloth_mesh
 
 __all__ = ["RasterResult", "rasterize"]
 
@@ -44,15 +48,11 @@ MAX_CROSSINGS = 3
 
 def _run(scene, o, d, dists):
     """One embreex query, split over threads (embreex releases the GIL)."""
-    from ..core.raycast import default_threads
-
     n = len(o)
     k = min(default_threads(), max(1, n // 8192))
     if k <= 1:
         r = scene.run(o, d, dists=dists, output=1)
         return r["primID"], r["tfar"]
-    from concurrent.futures import ThreadPoolExecutor
-
     bounds = np.linspace(0, n, k + 1).astype(int)
     prim = np.empty(n, np.int32)
     tfar = np.empty(n, np.float32)
@@ -97,7 +97,7 @@ class RasterResult:
 
 
 def _resolution(resolution):
-    if _is_int(resolution):
+    if is_int(resolution):
         resolution = (int(resolution), int(resolution))
     try:
         h, w = (int(x) for x in resolution)
@@ -147,7 +147,7 @@ def rasterize(tile, resolution, *, max_crossings: int = MAX_CROSSINGS) -> Raster
     Parameters
     ----------
     tile : MeshTile or ClothTile
-        A ClothTile is meshed first (:func:`~precompute.geometry.yarn.cloth_mesh`, 8 sides).
+        A ClothTile is meshed first (:func:`~precompute.geometry.tube.cloth_mesh`, 8 sides).
     resolution : int or (H, W)
         Texels; an int means square.
     max_crossings : int
@@ -160,18 +160,17 @@ def rasterize(tile, resolution, *, max_crossings: int = MAX_CROSSINGS) -> Raster
     RasterResult
     """
     if isinstance(tile, ClothTile):
-        from .yarn import cloth_mesh
-
         tile = cloth_mesh(tile)
     if not isinstance(tile, MeshTile):
         raise InputError(f"rasterize needs a MeshTile or ClothTile, got {type(tile).__name__}")
     if tile.n_faces == 0:
         raise InputError(f"mesh {tile.name!r} has no faces to rasterize")
     h, w = _resolution(resolution)
-    if not _is_int(max_crossings) or max_crossings < 3:
+    if not is_int(max_crossings) or max_crossings < 3:
         raise InputError(f"max_crossings must be an integer >= 3, got {max_crossings!r}")
-    from embreex import rtcore_scene
-    from embreex.mesh_construction import TriangleMesh
+    with deferred_cancel():  # an extension's import must not be split by a cancel
+        from embreex import rtcore_scene
+        from embreex.mesh_construction import TriangleMesh
 
     v, f = tile.vertices, tile.faces
     period = None if tile.period is None else np.asarray(tile.period, dtype=np.float64)

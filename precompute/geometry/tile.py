@@ -19,6 +19,7 @@ from typing import Optional
 import numpy as np
 
 from ..core.errors import InputError
+from ..core.limits import MAX_COORDINATE, MAX_MATERIALS, MAX_MESH_FACES, MAX_MESH_VERTICES, MIN_EXTENT
 
 
 def _frozen(a, dtype, shape_tail, what: str) -> np.ndarray:
@@ -31,24 +32,45 @@ def _frozen(a, dtype, shape_tail, what: str) -> np.ndarray:
     return arr
 
 
-def _period(period, what: str):
-    if period is None:
+def _material_ids(value, n: int, what: str, per: str) -> np.ndarray:
+    """``value`` as read-only (n,) int32 material ids in ``0 .. MAX_MATERIALS - 1``, checked before the cast."""
+    m = np.asarray(value).reshape(-1)
+    if m.shape != (n,) or (n and (m.dtype.kind not in "iuf" or not np.all(np.isfinite(m)) or m.min() < 0
+                                  or m.max() >= MAX_MATERIALS or not np.all(m == np.round(m)))):
+        raise InputError(f"{what}: needs one material id in 0..{MAX_MATERIALS - 1} per {per}")
+    m = m.astype(np.int32)
+    m.setflags(write=False)
+    return m
+
+
+def _bounded(arr: np.ndarray, what: str) -> np.ndarray:
+    """``arr`` unchanged, or :class:`InputError` when a value exceeds :data:`MAX_COORDINATE` in magnitude."""
+    if arr.size and float(np.abs(arr).max()) > MAX_COORDINATE:
+        raise InputError(f"{what}: coordinates must be within ±{MAX_COORDINATE:g} scene units")
+    return arr
+
+
+def _optional_vector(value, n: int, positive: bool, what: str, name: str, expected: str):
+    """``value`` as a read-only ``(n,)`` float64 array of finite numbers (> 0 if ``positive``), or None."""
+    if value is None:
         return None
-    p = np.array(period, dtype=np.float64).reshape(-1)
-    if p.shape != (2,) or not np.all(np.isfinite(p)) or np.any(p <= 0):
-        raise InputError(f"{what}: period must be two positive numbers, got {period!r}")
-    p.setflags(write=False)
+    v = np.array(value, dtype=np.float64).reshape(-1)
+    if v.shape != (n,) or not np.all(np.isfinite(v)) or (positive and np.any(v <= 0)) \
+            or np.any(np.abs(v) > MAX_COORDINATE):
+        raise InputError(f"{what}: {name} must be {expected}, got {value!r}")
+    v.setflags(write=False)
+    return v
+
+
+def _period(period, what: str):
+    p = _optional_vector(period, 2, True, what, "period", "two positive numbers")
+    if p is not None and np.any(p < MIN_EXTENT):
+        raise InputError(f"{what}: period must be at least {MIN_EXTENT:g} scene units, got {tuple(p.tolist())}")
     return p
 
 
 def _shift(shift, what: str):
-    if shift is None:
-        return None
-    s = np.array(shift, dtype=np.float64).reshape(-1)
-    if s.shape != (3,) or not np.all(np.isfinite(s)):
-        raise InputError(f"{what}: shift must be three numbers, got {shift!r}")
-    s.setflags(write=False)
-    return s
+    return _optional_vector(shift, 3, False, what, "shift", "three numbers")
 
 
 @dataclass(frozen=True, eq=False)
@@ -80,16 +102,15 @@ class YarnCurve:
     shift: Optional[np.ndarray] = None
 
     def __post_init__(self):
-        c = _frozen(self.control, np.float64, (4, 3), f"yarn {self.yarn} control points")
+        c = _bounded(_frozen(self.control, np.float64, (4, 3), f"yarn {self.yarn} control points"),
+                     f"yarn {self.yarn} control points")
         if len(c) == 0:
             raise InputError(f"yarn {self.yarn}: needs at least one segment")
-        m = np.array(self.materials, dtype=np.int32).reshape(-1)
-        if m.shape != (len(c),) or m.min() < 0:
-            raise InputError(f"yarn {self.yarn}: needs one material id >= 0 per segment")
-        m.setflags(write=False)
+        m = _material_ids(self.materials, len(c), f"yarn {self.yarn}", "segment")
         r = float(self.radius)
-        if not np.isfinite(r) or r <= 0:
-            raise InputError(f"yarn {self.yarn}: radius must be positive, got {self.radius!r}")
+        if not np.isfinite(r) or r < MIN_EXTENT or r > MAX_COORDINATE:
+            raise InputError(f"yarn {self.yarn}: radius must be in {MIN_EXTENT:g}..{MAX_COORDINATE:g}, "
+                             f"got {self.radius!r}")
         object.__setattr__(self, "control", c)
         object.__setattr__(self, "materials", m)
         object.__setattr__(self, "radius", r)
@@ -131,12 +152,16 @@ class Strand:
     shift: Optional[np.ndarray] = None
 
     def __post_init__(self):
-        p = _frozen(self.points, np.float64, (3,), f"strand of yarn {self.yarn}")
+        p = _bounded(_frozen(self.points, np.float64, (3,), f"strand of yarn {self.yarn}"),
+                     f"strand of yarn {self.yarn}")
         if len(p) < 2:
             raise InputError(f"strand of yarn {self.yarn}: needs at least 2 points")
         r = float(self.radius)
-        if not np.isfinite(r) or r <= 0:
-            raise InputError(f"strand of yarn {self.yarn}: radius must be positive")
+        if not np.isfinite(r) or r <= 0 or r > MAX_COORDINATE:
+            raise InputError(f"strand of yarn {self.yarn}: radius must be positive and at most {MAX_COORDINATE:g}")
+        if not 0 <= int(self.material) < MAX_MATERIALS:
+            raise InputError(f"strand of yarn {self.yarn}: material id {self.material} is outside "
+                             f"0..{MAX_MATERIALS - 1}")
         object.__setattr__(self, "points", p)
         object.__setattr__(self, "radius", r)
         object.__setattr__(self, "material", int(self.material))
@@ -179,14 +204,19 @@ class MeshTile:
     name: str = "tile"
 
     def __post_init__(self):
-        v = _frozen(self.vertices, np.float64, (3,), f"mesh {self.name!r} vertices")
+        v = _bounded(_frozen(self.vertices, np.float64, (3,), f"mesh {self.name!r} vertices"),
+                     f"mesh {self.name!r} vertices")
         f = _frozen(self.faces, np.int64, (3,), f"mesh {self.name!r} faces")
+        if len(v) > MAX_MESH_VERTICES or len(f) > MAX_MESH_FACES:
+            raise InputError(f"mesh {self.name!r}: {len(v)} vertices and {len(f)} faces; the limits are "
+                             f"{MAX_MESH_VERTICES} and {MAX_MESH_FACES}")
         if len(f) and (f.min() < 0 or f.max() >= len(v)):
             raise InputError(f"mesh {self.name!r}: face indices outside 0..{len(v) - 1}")
-        fm = np.zeros(len(f), np.int32) if self.face_material is None else np.array(self.face_material, np.int32)
-        if fm.shape != (len(f),) or (len(fm) and fm.min() < 0):
-            raise InputError(f"mesh {self.name!r}: needs one material id >= 0 per face")
-        fm.setflags(write=False)
+        fm = np.zeros(len(f), np.int32) if self.face_material is None else \
+            _material_ids(self.face_material, len(f), f"mesh {self.name!r}", "face")
+        if len(self.material_names) > MAX_MATERIALS:
+            raise InputError(f"mesh {self.name!r}: {len(self.material_names)} material names, more than the "
+                             f"limit of {MAX_MATERIALS}")
         object.__setattr__(self, "vertices", v)
         object.__setattr__(self, "faces", f)
         object.__setattr__(self, "face_material", fm)

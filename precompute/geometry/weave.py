@@ -22,13 +22,15 @@ its neighbour more tightly than the yarns' radii allow, is rejected.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from ..core.errors import InputError
-from ..core.schema import Record, _is_int, describe, param, record_problems
-from .patterns import validate_pattern
+from ..core.limits import MAX_COORDINATE, MIN_EXTENT
+from ..core.schema import Record, describe, is_int, param, record_problems
+from .checks import yarn_separation
+from .patterns import pattern_from_spec, validate_pattern
 from .tile import ClothTile, YarnCurve
 from .yarn import YarnSpec, sweep_all
 
@@ -41,11 +43,11 @@ def _ids(name, value):
     """(tuple of int, problems) for a non-empty list of material ids >= 0."""
     if isinstance(value, np.ndarray):
         value = value.tolist()
-    if _is_int(value):
+    if is_int(value):
         value = (value,)
     if not isinstance(value, (list, tuple)) or len(value) == 0:
         return None, [(name, f"expected a non-empty array of material ids, got {describe(value)}")]
-    bad = [k for k, v in enumerate(value) if not _is_int(v) or int(v) < 0]
+    bad = [k for k, v in enumerate(value) if not is_int(v) or int(v) < 0]
     if bad:
         return None, [(f"{name}[{bad[0]}]", f"must be an integer >= 0, got {describe(value[bad[0]])}")]
     return tuple(int(v) for v in value), []
@@ -80,30 +82,32 @@ class WeaveSpec(Record):
     """
 
     _label = "weave"
-    pattern: tuple = param("plain", kind="pattern", doc="0/1 interlacing matrix or name ('plain', 'twill 2/2')")
-    warp_spacing: float = param(1.0, kind="number", lo=0.0, lo_open=True, doc="distance between warps (x)")
-    weft_spacing: float = param(1.0, kind="number", lo=0.0, lo_open=True, doc="distance between wefts (y)")
-    warp_radius: float = param(0.25, kind="number", lo=0.0, lo_open=True, doc="warp yarn radius")
-    weft_radius: float = param(0.25, kind="number", lo=0.0, lo_open=True, doc="weft yarn radius")
+    pattern: tuple = param("plain", kind="pattern", parse=pattern_from_spec,
+                           doc="0/1 interlacing matrix or name ('plain', 'twill 2/2')")
+    warp_spacing: float = param(1.0, kind="number", lo=MIN_EXTENT, hi=MAX_COORDINATE, doc="distance between warps (x)")
+    weft_spacing: float = param(1.0, kind="number", lo=MIN_EXTENT, hi=MAX_COORDINATE, doc="distance between wefts (y)")
+    warp_radius: float = param(0.25, kind="number", lo=MIN_EXTENT, hi=MAX_COORDINATE, doc="warp yarn radius")
+    weft_radius: float = param(0.25, kind="number", lo=MIN_EXTENT, hi=MAX_COORDINATE, doc="weft yarn radius")
     crimp: float = param(0.5, kind="number", lo=0.0, hi=1.0, doc="share of the crossing separation the warp swings")
-    clearance: float = param(0.01, kind="number", lo=0.0, doc="extra separation at crossings / (r_warp + r_weft)")
+    clearance: float = param(0.01, kind="number", lo=0.0, hi=100.0,
+                             doc="extra separation at crossings / (r_warp + r_weft)")
     warp_materials: tuple = field(default=(0,))
     weft_materials: tuple = field(default=(1,))
 
-    def __post_init__(self):
-        problems = []
-        for name in ("warp_materials", "weft_materials"):
-            v, ps = _ids(name, getattr(self, name))
-            problems += [f"{k}: {m}" for k, m in ps]
-            if not ps:
-                object.__setattr__(self, name, v)
-        values = {f.name: getattr(self, f.name) for f in fields(self) if f.name not in _LISTS}
-        out, more = record_problems(type(self), values)
-        problems += more
-        if problems:
-            raise InputError(f"{self._label}: " + "; ".join(problems))
-        for name, v in out.items():
-            object.__setattr__(self, name, v)
+    @classmethod
+    def check(cls, values, where: str = "") -> tuple:
+        """(canonical values, problems) of a mapping of weave parameters, the material id lists included."""
+        plain = {k: v for k, v in values.items() if k not in _LISTS}
+        out, problems = record_problems(cls, plain, where)
+        for name in _LISTS:
+            if name in values:
+                v, ps = _ids(name, values[name])
+                problems += [f"{where}.{k}: {m}" if where else f"{k}: {m}" for k, m in ps]
+                if not ps:
+                    out[name] = v
+            else:
+                out[name] = (0,) if name == "warp_materials" else (1,)
+        return out, problems
 
     @classmethod
     def problems(cls, values, where: str = "weave"):
@@ -114,17 +118,7 @@ class WeaveSpec(Record):
         values : dict
         problems : list of str
         """
-        plain = {k: v for k, v in values.items() if k not in _LISTS}
-        out, problems = record_problems(cls, plain, where)
-        for name in ("warp_materials", "weft_materials"):
-            if name in values:
-                v, ps = _ids(name, values[name])
-                problems += [f"{where}.{k}: {m}" for k, m in ps]
-                if not ps:
-                    out[name] = v
-            else:
-                out[name] = (0,) if name == "warp_materials" else (1,)
-        return out, problems
+        return cls.check(values, where)
 
     @staticmethod
     def _cross_problems(v):
@@ -203,8 +197,6 @@ def build_weave(spec: WeaveSpec, yarn: YarnSpec | None = None, *, name: str = "w
     """
     if not isinstance(spec, WeaveSpec):
         raise InputError(f"build_weave needs a WeaveSpec, got {type(spec).__name__}")
-    from .checks import yarn_separation
-
     yarns, period = weave_curves(spec)
     probe = ClothTile("weave", period, yarns, (), name=name)
     gap = yarn_separation(probe)

@@ -1,20 +1,14 @@
-"""Yarn sweeps (thesis 3.1 and 9.2.1): plies and fibres twisted around a centreline, tube meshes.
+"""Yarn sweeps (thesis 3.1 and 9.2.1): plies and fibres twisted around a centreline.
 
 A yarn is a :class:`~precompute.geometry.tile.YarnCurve` (cubic Bézier
 centreline). :func:`sweep` turns it into :class:`~precompute.geometry.tile.Strand`
 polylines by the iterated sweep of thesis 9.2.1: the plies are swept around
 the yarn centreline and twisted along it, then the fibres are swept around
 each ply centreline and twisted along *that*; optional fly-away fibres leave
-the yarn surface. :func:`tube_mesh` turns strands into a triangle mesh.
-
-Frames
-------
-Every sweep level offsets points in the normal plane of the curve below it,
-using a rotation-minimizing frame (discrete parallel transport by the double
-reflection method). For a periodic curve (``shift`` not None) the frame is
-transported once more over the closing edge; the angle by which it comes
-back rotated (the holonomy) is taken out linearly in arc length, so the frame
-at the end equals the frame at the start and every sweep closes up exactly.
+the yarn surface. :func:`~precompute.geometry.tube.tube_mesh` turns strands
+into a triangle mesh. Every sweep level offsets points in the
+rotation-minimizing frame of the curve below it
+(:func:`~precompute.geometry.frames.frames`), closed up on periodic curves.
 
 Twist
 -----
@@ -34,29 +28,28 @@ material, which share their end points. A periodic yarn of one material gives
 periodic strands; a yarn whose material changes (a knit's legs and loop)
 gives open pieces that together cover one period, pieces crossing the
 period's end continuing with ``+ shift``. Open pieces are capped by
-:func:`tube_mesh`, so each piece's tube is closed.
+:func:`~precompute.geometry.tube.tube_mesh`, so each piece's tube is closed.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from typing import Optional
 
 import numpy as np
 
 from ..core.errors import InputError
-from ..core.schema import Record, param, record_problems
-from .tile import ClothTile, MeshTile, Strand, YarnCurve
+from ..core.limits import MAX_STRAND_POINTS
+from ..core.schema import OptionalRecord, param
+from ..core.vectors import unit_rows
+from .bezier import bezier_eval
+from .frames import frames
+from .tile import Strand, YarnCurve
 
 __all__ = [
     "YarnSpec",
-    "bezier_points",
-    "bezier_eval",
-    "polyline_curve",
     "sweep",
     "sweep_all",
-    "tube_mesh",
-    "cloth_mesh",
     "ply_radius",
     "fibre_offsets",
 ]
@@ -64,23 +57,6 @@ __all__ = [
 _EPS = 1e-12
 #: Dense samples per Bézier segment for arc-length tables.
 _DENSE = 48
-
-
-class OptionalRecord(Record):
-    """A :class:`Record` whose fields with default None may stay None (not checked then)."""
-
-    def __post_init__(self):
-        values = {}
-        for f in fields(self):
-            v = getattr(self, f.name)
-            if v is None and f.default is None:
-                continue
-            values[f.name] = v
-        out, problems = record_problems(type(self), values)
-        if problems:
-            raise InputError(f"{self._label}: " + "; ".join(problems))
-        for name, v in out.items():
-            object.__setattr__(self, name, v)
 
 
 @dataclass(frozen=True)
@@ -126,20 +102,20 @@ class YarnSpec(OptionalRecord):
     """
 
     _label = "yarn"
-    plies: int = param(1, kind="integer", lo=1, doc="plies twisted together (1 = no plies)")
-    fibres_per_ply: int = param(0, kind="integer", lo=0, doc="fibres per ply (0 = solid ply)")
+    plies: int = param(1, kind="integer", lo=1, hi=64, doc="plies twisted together (1 = no plies)")
+    fibres_per_ply: int = param(0, kind="integer", lo=0, hi=4096, doc="fibres per ply (0 = solid ply)")
     fibre_layout: str = param("rings", kind="choice", choices=("rings", "bitmap"),
                               doc="fibre cross-section: concentric rings or a bitmap")
     cross_section: Optional[tuple] = param(None, kind="matrix01", doc="0/1 cross-section bitmap (layout 'bitmap')")
-    ply_twist: float = param(0.0, kind="number", doc="ply turns per unit yarn length")
-    fibre_twist: float = param(0.0, kind="number", doc="fibre turns per unit ply length")
+    ply_twist: float = param(0.0, kind="number", lo=-1e4, hi=1e4, doc="ply turns per unit yarn length")
+    fibre_twist: float = param(0.0, kind="number", lo=-1e4, hi=1e4, doc="fibre turns per unit ply length")
     fibre_radius: float = param(0.15, kind="number", lo=0.0, hi=1.0, lo_open=True, doc="fibre radius / ply radius")
-    flyaways: float = param(0.0, kind="number", lo=0.0, doc="fly-away fibres per unit yarn length")
+    flyaways: float = param(0.0, kind="number", lo=0.0, hi=1e4, doc="fly-away fibres per unit yarn length")
     flyaway_length: float = param(3.0, kind="number", lo=0.0, lo_open=True, doc="fly-away length in yarn radii")
     seed: int = param(0, kind="integer", doc="random seed of the fly-aways")
-    samples_per_radius: float = param(1.0, kind="number", lo=0.0, lo_open=True,
+    samples_per_radius: float = param(1.0, kind="number", lo=0.0, lo_open=True, hi=1024,
                                       doc="polyline points per yarn radius of length")
-    samples_per_turn: int = param(12, kind="integer", lo=3, doc="polyline points per twist turn, at least")
+    samples_per_turn: int = param(12, kind="integer", lo=3, hi=1024, doc="polyline points per twist turn, at least")
 
     @staticmethod
     def _cross_problems(v):
@@ -165,108 +141,14 @@ class YarnSpec(OptionalRecord):
         return int(self.fibres_per_ply)
 
 
-# --------------------------------------------------------------------------
-# Bézier curves
-# --------------------------------------------------------------------------
+def _check_points(curve: YarnCurve, count: int) -> None:
+    """Refuse a sweep of more than :data:`~precompute.core.limits.MAX_STRAND_POINTS` points, before it is built."""
+    if count > MAX_STRAND_POINTS:
+        raise InputError(f"yarn {curve.yarn}: the [yarn] settings (plies, fibres_per_ply, twists, samples_per_*, "
+                         f"flyaways) ask for {count:.3g} strand points, more than the limit of {MAX_STRAND_POINTS}")
 
 
-def bezier_eval(control, t):
-    """Points and first derivatives of cubic Bézier segments.
-
-    Parameters
-    ----------
-    control : (S,4,3) array_like of float
-    t : (n,) array_like of float
-        Parameters in [0, 1], the same for every segment.
-
-    Returns
-    -------
-    points : (S,n,3) float64
-    derivatives : (S,n,3) float64
-        d point / d t.
-    """
-    c = np.asarray(control, dtype=np.float64)
-    t = np.asarray(t, dtype=np.float64)[None, :, None]
-    u = 1.0 - t
-    p0, p1, p2, p3 = (c[:, k, None, :] for k in range(4))
-    pts = u * u * u * p0 + 3 * u * u * t * p1 + 3 * u * t * t * p2 + t * t * t * p3
-    der = 3 * u * u * (p1 - p0) + 6 * u * t * (p2 - p1) + 3 * t * t * (p3 - p2)
-    return pts, der
-
-
-def bezier_points(curve: YarnCurve, samples_per_segment: int = 16) -> np.ndarray:
-    """Evaluate a yarn centreline at equal parameter steps.
-
-    Parameters
-    ----------
-    curve : YarnCurve
-    samples_per_segment : int
-        Points per segment, at ``t = k / n``, ``k = 0 .. n-1``.
-
-    Returns
-    -------
-    (P,3) float64
-        ``P = S·n`` for a periodic curve (the end point, the start shifted,
-        is not repeated) and ``S·n + 1`` for an open one (its end point
-        appended).
-    """
-    n = int(samples_per_segment)
-    if n < 1:
-        raise InputError(f"samples_per_segment must be >= 1, got {samples_per_segment!r}")
-    pts, _ = bezier_eval(curve.control, np.arange(n) / n)
-    pts = pts.reshape(-1, 3)
-    if curve.shift is None:
-        pts = np.concatenate([pts, curve.control[-1:, 3]])
-    return pts
-
-
-def polyline_curve(points, radius, yarn, materials=0, shift=None, *, smooth: bool = False) -> YarnCurve:
-    """A :class:`YarnCurve` through polyline points.
-
-    Parameters
-    ----------
-    points : (P,3) array_like of float
-        For a periodic curve (``shift`` given) the points of one period, the
-        last not repeated: the curve closes from ``points[-1]`` to
-        ``points[0] + shift`` (P segments). Open: P - 1 segments.
-    radius : float
-    yarn : int
-    materials : int or (S,) array_like of int
-        One id for all segments, or one per segment.
-    shift : (3,) array_like of float or None
-    smooth : bool
-        False: straight edges (inner control points on the thirds);
-        True: a C1 Catmull-Rom curve through the points.
-
-    Returns
-    -------
-    YarnCurve
-    """
-    p = np.asarray(points, dtype=np.float64)
-    if p.ndim != 2 or p.shape[1] != 3 or len(p) < 2:
-        raise InputError(f"polyline of yarn {yarn}: expected (P, 3) points with P >= 2, got {p.shape}")
-    if shift is not None:
-        sh = np.asarray(shift, dtype=np.float64).reshape(3)
-        ext = np.concatenate([p[-1:] - sh, p, p[:2] + sh])  # one before, P, closing, one after
-        a, b = ext[1:-2], ext[2:-1]  # P segments
-        prev, nxt = ext[:-3], ext[3:]
-    else:
-        a, b = p[:-1], p[1:]
-        prev = np.concatenate([p[:1], p[:-2]])
-        nxt = np.concatenate([p[2:], p[-1:]])
-    if smooth:
-        c1 = a + (b - prev) / 6.0
-        c2 = b - (nxt - a) / 6.0
-    else:
-        c1 = a + (b - a) / 3.0
-        c2 = a + 2.0 * (b - a) / 3.0
-    control = np.stack([a, c1, c2, b], axis=1)
-    m = np.broadcast_to(np.asarray(materials, dtype=np.int64), (len(control),)) \
-        if np.ndim(materials) == 0 else np.asarray(materials)
-    return YarnCurve(control, radius, yarn, m, shift)
-
-
-def _sample_curve(curve: YarnCurve, step: float, extra_turns: float):
+def _sample_curve(curve: YarnCurve, step: float, extra_turns: float, copies: int = 1):
     """Resample a centreline at near-uniform arc length, with points at every material change.
 
     Returns
@@ -276,6 +158,9 @@ def _sample_curve(curve: YarnCurve, step: float, extra_turns: float):
     edge_mat : (E,) int32 material of each edge (E = P periodic, P - 1 open)
     length : float
         Arc length of one period (periodic) or of the curve (open).
+
+    ``copies`` polylines of P points each will be swept from it (plies ×
+    fibres): :func:`_check_points` refuses too many before anything is built.
     """
     S = curve.n_segments
     dense, _ = bezier_eval(curve.control, np.linspace(0.0, 1.0, _DENSE + 1))  # (S, D+1, 3)
@@ -288,6 +173,7 @@ def _sample_curve(curve: YarnCurve, step: float, extra_turns: float):
     seg_start = cum[::_DENSE]  # (S+1,) arc length at each segment start, and the end
     periodic = curve.shift is not None
     n = max(int(np.ceil(length / step)), 4 if periodic else 2, int(np.ceil(extra_turns)))
+    _check_points(curve, n * copies)
     if periodic:
         s = np.arange(n) * (length / n)
     else:
@@ -313,103 +199,6 @@ def _sample_curve(curve: YarnCurve, step: float, extra_turns: float):
     mid = 0.5 * (s[: len(ends)] + ends)
     seg = np.clip(np.searchsorted(seg_start, mid, side="right") - 1, 0, S - 1)
     return s, pts, mats[seg].astype(np.int32), length
-
-
-# --------------------------------------------------------------------------
-# Rotation-minimizing frames
-# --------------------------------------------------------------------------
-
-
-def _normalize(v):
-    n = np.linalg.norm(v, axis=-1, keepdims=True)
-    return v / np.maximum(n, _EPS)
-
-
-def _tangents(pts, shift):
-    """(K,P,3) unit tangents; shift (K,3) or None (open)."""
-    if shift is not None:
-        nxt = np.concatenate([pts[:, 1:], pts[:, :1] + shift[:, None]], axis=1)
-        prv = np.concatenate([pts[:, -1:] - shift[:, None], pts[:, :-1]], axis=1)
-        e_next = _normalize(nxt - pts)
-        e_prev = _normalize(pts - prv)
-    else:
-        e = _normalize(np.diff(pts, axis=1))
-        e_next = np.concatenate([e, e[:, -1:]], axis=1)
-        e_prev = np.concatenate([e[:, :1], e], axis=1)
-    return _normalize(e_next + e_prev)
-
-
-def _perpendicular(t):
-    """(K,3) unit vectors perpendicular to unit vectors t (K,3)."""
-    axis = np.zeros_like(t)
-    axis[np.arange(len(t)), np.argmin(np.abs(t), axis=1)] = 1.0
-    return _normalize(np.cross(t, axis))
-
-
-def frames(pts, shift=None):
-    """Rotation-minimizing frames along polylines, closed up on periodic ones.
-
-    Parameters
-    ----------
-    pts : (K,P,3) float64
-        K polylines of P points each.
-    shift : (K,3) float64 or None
-        Periodic continuation of each polyline (``pts[:, P] == pts[:, 0] + shift``);
-        None: open polylines.
-
-    Returns
-    -------
-    t, n, b : (K,P,3) float64
-        Unit tangent, normal and binormal (``b = t × n``, so ``n × b = t``).
-        For periodic polylines the normal transported over the closing edge
-        comes back to ``n[:, 0]``.
-    length : (K,) float64
-        Total length (including the closing edge when periodic).
-    s : (K,P) float64
-        Arc length at each point.
-    """
-    pts = np.asarray(pts, dtype=np.float64)
-    K, P, _ = pts.shape
-    t = _tangents(pts, shift)
-    n = np.empty_like(pts)
-    n[:, 0] = _perpendicular(t[:, 0])
-    if shift is not None:
-        x_next = np.concatenate([pts[:, 1:], pts[:, :1] + shift[:, None]], axis=1)
-    else:
-        x_next = pts[:, 1:]
-    v1_all = x_next - pts[:, : x_next.shape[1]]
-    c1_all = np.einsum("kpi,kpi->kp", v1_all, v1_all)
-    steps = x_next.shape[1]
-    r = n[:, 0]
-    for i in range(steps):
-        v1 = v1_all[:, i]
-        c1 = np.maximum(c1_all[:, i], _EPS)[:, None]
-        ti = t[:, i]
-        rl = r - (2.0 / c1) * np.sum(v1 * r, axis=1, keepdims=True) * v1
-        tl = ti - (2.0 / c1) * np.sum(v1 * ti, axis=1, keepdims=True) * v1
-        tn = t[:, (i + 1) % P]
-        v2 = tn - tl
-        c2 = np.sum(v2 * v2, axis=1, keepdims=True)
-        ok = c2 > _EPS
-        r = np.where(ok, rl - (2.0 / np.where(ok, c2, 1.0)) * np.sum(v2 * rl, axis=1, keepdims=True) * v2, rl)
-        # Re-orthogonalize against round-off.
-        r = _normalize(r - np.sum(r * tn, axis=1, keepdims=True) * tn)
-        if i + 1 < P:
-            n[:, i + 1] = r
-    seg = np.sqrt(c1_all)
-    s = np.zeros((K, P))
-    s[:, 1:] = np.cumsum(seg[:, : P - 1], axis=1)
-    length = s[:, -1] + (seg[:, -1] if shift is not None else 0.0)
-    if shift is not None:
-        # r is the start normal transported once around; rotate the frames
-        # about t by a share of the closing angle growing with arc length.
-        t0, n0 = t[:, 0], n[:, 0]
-        ang = np.arctan2(np.sum(np.cross(r, n0) * t0, axis=1), np.sum(r * n0, axis=1))
-        beta = ang[:, None] * s / np.maximum(length[:, None], _EPS)
-        bn = np.cross(t, n)
-        n = np.cos(beta)[..., None] * n + np.sin(beta)[..., None] * bn
-    b = np.cross(t, n)
-    return t, n, b, length, s
 
 
 # --------------------------------------------------------------------------
@@ -527,7 +316,7 @@ def _sweep_points(curve: YarnCurve, spec: YarnSpec):
     tw = max(twists)
     if tw > 0:
         step = min(step, 1.0 / (tw * spec.samples_per_turn))
-    s, pts, edge_mat, length = _sample_curve(curve, step, 0)
+    s, pts, edge_mat, length = _sample_curve(curve, step, 0, copies=spec.plies * max(nf, 1))
     sh = None if not periodic else np.asarray(curve.shift)[None]
     t, n, b, L, s_f = frames(pts[None], sh)
     t, n, b = t[0], n[0], b[0]
@@ -562,6 +351,7 @@ def _sweep_points(curve: YarnCurve, spec: YarnSpec):
 def _flyaways(curve: YarnCurve, spec: YarnSpec, fibre_r: float, centre):
     s, pts, t, n, b, length, edge_mat = centre
     count = int(round(spec.flyaways * length))
+    _check_points(curve, 6 * count)
     if count == 0:
         return []
     rng = np.random.default_rng([int(spec.seed) & 0xFFFFFFFF, curve.yarn])
@@ -576,9 +366,9 @@ def _flyaways(curve: YarnCurve, spec: YarnSpec, fibre_r: float, centre):
     idx = np.clip(np.searchsorted(s, at) - 1, 0, len(s) - 1)
     radial = np.cos(phi)[:, None] * n[idx] + np.sin(phi)[:, None] * b[idx]
     start = pts[idx] + (R - fibre_r) * radial
-    d = _normalize(np.cos(elev)[:, None] * radial + (sign * np.sin(elev))[:, None] * t[idx])
+    d = unit_rows(np.cos(elev)[:, None] * radial + (sign * np.sin(elev))[:, None] * t[idx])
     q = np.linspace(0.0, 1.0, 6)
-    bend = _normalize(curl - np.sum(curl * d, axis=1, keepdims=True) * d)
+    bend = unit_rows(curl - np.sum(curl * d, axis=1, keepdims=True) * d)
     path = (start[:, None] + lens[:, None, None] * q[None, :, None] * d[:, None] +
             0.3 * lens[:, None, None] * (q * q)[None, :, None] * bend[:, None])
     mats = edge_mat[np.minimum(idx, len(edge_mat) - 1)]
@@ -625,138 +415,3 @@ def sweep_all(curves, spec: Optional[YarnSpec] = None) -> list:
     for c in curves:
         out += sweep(c, spec)
     return out
-
-
-# --------------------------------------------------------------------------
-# Tube meshes
-# --------------------------------------------------------------------------
-
-
-def tube_mesh(strands, *, sides: int = 8, period=None, material_names=(), name: str = "tile") -> MeshTile:
-    """Triangle mesh of tubes around strands.
-
-    Each strand of P points becomes rings of ``sides`` vertices (radius the
-    strand's, oriented by its rotation-minimizing frame), joined by quads
-    split into two triangles, counter-clockwise seen from outside.
-
-    * Open strands (``shift`` None) are closed by a fan cap at each end
-      around a centre vertex: each tube is a closed 2-manifold.
-    * Periodic strands get one more ring, the first ring plus ``shift``
-      (bit for bit), and no caps: the tube is open at its ends, but welding
-      vertices modulo the period (see
-      :func:`~precompute.geometry.checks.is_watertight_modulo_period`) closes
-      it into a 2-manifold (a torus in the periodic tile).
-
-    Parameters
-    ----------
-    strands : sequence of Strand
-    sides : int
-        Vertices per ring, >= 3.
-    period : (2,) float or None
-        Stored on the mesh.
-    material_names : tuple of str
-    name : str
-
-    Returns
-    -------
-    MeshTile
-        Vertices strand by strand; smooth normals (radial on the tube, ∓t at
-        the cap centres); per-corner UVs: u = arc length / strand length
-        (0..1 along the tube), v = ring angle / 2π in [0, 1] (the seam corner
-        gets v = 1, no duplicated vertices); caps use a disk map
-        ``(0.5 + 0.5 cos θ, 0.5 + 0.5 sin θ)``. ``face_material`` is each
-        strand's material.
-    """
-    strands = list(strands)
-    S = int(sides)
-    if S < 3:
-        raise InputError(f"tube sides must be >= 3, got {sides!r}")
-    if not strands:
-        raise InputError("tube mesh needs at least one strand")
-    for st in strands:
-        if not isinstance(st, Strand):
-            raise InputError(f"tube mesh: expected Strand objects, got {type(st).__name__}")
-    npts = np.array([len(st.points) for st in strands])
-    periodic = np.array([st.shift is not None for st in strands])
-    rings = npts + periodic  # periodic strands carry the closing ring
-    nv = rings * S + 2 * (~periodic)
-    nfaces = (rings - 1) * S * 2 + 2 * S * (~periodic)
-    voff = np.concatenate([[0], np.cumsum(nv)])
-    foff = np.concatenate([[0], np.cumsum(nfaces)])
-    V = np.empty((voff[-1], 3))
-    NR = np.empty((voff[-1], 3))
-    F = np.empty((foff[-1], 3), dtype=np.int64)
-    UV = np.empty((foff[-1], 3, 2), dtype=np.float32)
-    FM = np.empty(foff[-1], dtype=np.int32)
-    theta = 2 * np.pi * np.arange(S) / S
-    cs, sn = np.cos(theta), np.sin(theta)
-    kk = np.arange(S)
-    k1 = (kk + 1) % S
-    for P in np.unique(npts):
-        for per in (False, True):
-            idx = np.flatnonzero((npts == P) & (periodic == per))
-            if len(idx) == 0:
-                continue
-            K = len(idx)
-            pts = np.stack([strands[i].points for i in idx])
-            rad = np.array([strands[i].radius for i in idx])
-            sh = np.stack([strands[i].shift for i in idx]) if per else None
-            t, n, b, length, s = frames(pts, sh)
-            radial = cs[None, None, :, None] * n[:, :, None] + sn[None, None, :, None] * b[:, :, None]
-            ring = pts[:, :, None] + rad[:, None, None, None] * radial  # (K,P,S,3)
-            if per:
-                ring = np.concatenate([ring, ring[:, :1] + sh[:, None, None]], axis=1)
-                radial = np.concatenate([radial, radial[:, :1]], axis=1)
-                u = np.concatenate([s, length[:, None]], axis=1) / np.maximum(length[:, None], _EPS)
-            else:
-                u = s / np.maximum(s[:, -1:], _EPS)
-            Pr = ring.shape[1]
-            verts = ring.reshape(K, Pr * S, 3)
-            norms = radial.reshape(K, Pr * S, 3)
-            # Tube quads: ring i, corner k -> vertex i*S + k.
-            i = np.arange(Pr - 1)[:, None]
-            a = i * S + kk
-            bq = i * S + k1
-            c = (i + 1) * S + k1
-            d = (i + 1) * S + kk
-            tri = np.stack([np.stack([a, c, d], -1), np.stack([a, bq, c], -1)], axis=2).reshape(-1, 3)
-            ui, ui1 = u[:, :-1, None], u[:, 1:, None]  # (K,Pr-1,1)
-            v0 = np.broadcast_to(kk / S, (K, Pr - 1, S))
-            v1 = np.broadcast_to((kk + 1) / S, (K, Pr - 1, S))
-            U0 = np.broadcast_to(ui, (K, Pr - 1, S))
-            U1 = np.broadcast_to(ui1, (K, Pr - 1, S))
-            uv_a, uv_b = np.stack([U0, v0], -1), np.stack([U0, v1], -1)
-            uv_c, uv_d = np.stack([U1, v1], -1), np.stack([U1, v0], -1)
-            uvt = np.stack([np.stack([uv_a, uv_c, uv_d], -2), np.stack([uv_a, uv_b, uv_c], -2)], axis=3)
-            uvt = uvt.reshape(K, -1, 3, 2)
-            if not per:
-                c0, c1 = Pr * S, Pr * S + 1
-                last = (Pr - 1) * S
-                cap0 = np.stack([np.full(S, c0), k1, kk], -1)
-                cap1 = np.stack([np.full(S, c1), last + kk, last + k1], -1)
-                tri = np.concatenate([tri, cap0, cap1])
-                verts = np.concatenate([verts, pts[:, :1], pts[:, -1:]], axis=1)
-                norms = np.concatenate([norms, -t[:, :1], t[:, -1:]], axis=1)
-                disk = np.stack([0.5 + 0.5 * cs, 0.5 + 0.5 * sn], -1)  # (S,2)
-                centre = np.full((S, 2), 0.5)
-                cuv0 = np.stack([centre, disk[k1], disk[kk]], 1)
-                cuv1 = np.stack([centre, disk[kk], disk[k1]], 1)
-                caps = np.broadcast_to(np.concatenate([cuv0, cuv1])[None], (K, 2 * S, 3, 2))
-                uvt = np.concatenate([uvt, caps], axis=1)
-            nvg, nfg = verts.shape[1], len(tri)
-            vrow = voff[idx][:, None] + np.arange(nvg)[None]
-            frow = foff[idx][:, None] + np.arange(nfg)[None]
-            V[vrow] = verts
-            NR[vrow] = norms
-            F[frow] = tri[None] + voff[idx][:, None, None]
-            UV[frow] = uvt
-            FM[frow] = np.array([strands[j].material for j in idx])[:, None]
-    return MeshTile(V, F, period, FM, NR.astype(np.float32), UV, tuple(material_names), name)
-
-
-def cloth_mesh(tile: ClothTile, sides: int = 8) -> MeshTile:
-    """:func:`tube_mesh` of a cloth tile's strands, with its period, material names and name."""
-    if not isinstance(tile, ClothTile):
-        raise InputError(f"cloth_mesh needs a ClothTile, got {type(tile).__name__}")
-    return tube_mesh(tile.strands, sides=sides, period=tile.period, material_names=tile.material_names,
-                     name=tile.name)

@@ -32,11 +32,12 @@ from typing import Optional
 
 import numpy as np
 
+from .. import directions as dirmod
 from ..core.errors import InputError
-from ..directions import table_directions
-from .meshgonio import DEFAULT_RESOLUTION, MeshGonio, check_directions, ray_grid
-from ..core.progress import Progress, report, scaled
+from ..core.progress import Progress, report
 from ..core.texels import bilinear_taps
+from .meshgonio import MeshGonio, trace_measurement
+from .raygrid import DEFAULT_RESOLUTION
 
 #: Defaults of thesis 7.4.2: 40 view and 40 light directions, 64² images.
 DEFAULT_VIEWS = 40
@@ -92,8 +93,6 @@ class BTF:
     def direction_set(self, which: str):
         """The triangulated set of ``"lights"`` or ``"views"`` (None if it has too few directions)."""
         if which not in self._cache:
-            from .. import directions as dirmod
-
             vec = self.lights if which == "lights" else self.views
             domain = "sphere" if self.sphere or np.any(vec[:, 2] < 0) else "hemisphere"
             try:
@@ -141,7 +140,7 @@ def simulate_btf(
     sphere : bool
         Directions over the whole sphere (transmission, light from below).
     seed, jitter
-        Ray grid jitter (:func:`~precompute.measure.meshgonio.ray_grid`).
+        Ray grid jitter (:func:`~precompute.measure.raygrid.ray_grid`).
     surface : Surface, optional
     gonio : MeshGonio, optional
         A prepared engine.
@@ -153,14 +152,9 @@ def simulate_btf(
     -------
     BTF
     """
-    v = table_directions(views, sphere) if isinstance(views, (int, np.integer)) else views
-    l = table_directions(lights, sphere) if isinstance(lights, (int, np.integer)) else lights
-    l, v = check_directions(l, v, sphere)
-    g = gonio or MeshGonio(mesh, brdf, surface=surface, bounces=bounces,
-                           progress=scaled(progress, 0.0, 0.2), **engine)
-    pts = ray_grid(g.period, res, supersample=supersample, seed=seed, jitter=jitter)
-    rays = [g.trace_view(vv, pts) for vv in v]
-    report(progress, 0.25, "primary rays traced")
+    l, v, g, rays = trace_measurement(mesh, brdf, lights, views, sphere=sphere, res=res, supersample=supersample,
+                                      seed=seed, jitter=jitter, bounces=bounces, surface=surface, gonio=gonio,
+                                      progress=progress, engine=engine)
     images = np.zeros((len(v), len(l), res, res, 4), np.float32)
     for j, r in enumerate(rays):
         images[j, :, :, :, 3] = r.hit.mean(axis=-1)
@@ -233,50 +227,3 @@ def sample(btf: BTF, uv, light, view) -> np.ndarray:
             out += (w[:, None] * np.einsum("qk,qkc->qc", tw, px))
     return out.reshape(lead + (4,)).astype(np.float32)
 
-
-# ------------------------------------------------------------------ bundles
-#: File name of the BTF atlas in a bundle.
-FILENAME = "btf.exr"
-
-
-def write(writer, btf: BTF) -> dict:
-    """Write the BTF as one RGBA half atlas with ``writer`` (a BundleWriter); return the manifest entry.
-
-    Image (view j, light i) is atlas tile k = j·L + i (layout of
-    :func:`precompute.bundle.to_atlas`).
-    """
-    from ..bundle import to_atlas
-
-    v, l, r = len(btf.views), len(btf.lights), btf.resolution
-    stack = btf.images.reshape(v * l, r, r, 4)
-    return {
-        "file": writer.image(FILENAME, to_atlas(stack), dtype="half", channels=["R", "G", "B", "A"]),
-        "lights": btf.lights.tolist(),
-        "views": btf.views.tolist(),
-        "resolution": int(r),
-        "bounces": int(btf.bounces),
-        "sphere": bool(btf.sphere),
-        "period": None if btf.period is None else [float(x) for x in btf.period],
-        "layout": {"tiles": int(v * l), "tile_size": [int(r), int(r)], "columns": int(np.ceil(np.sqrt(v * l))),
-                   "order": "view-major"},
-        "units": "1/sr, without cos(theta_l); RGB premultiplied by alpha = coverage",
-        "mean_alpha": float(btf.images[..., 3].mean()),
-    }
-
-
-def read(bundle, entry: dict) -> BTF:
-    """The BTF from a bundle's manifest entry (used by ``Bundle.btf``)."""
-    from ..bundle import from_atlas
-    from ..core.errors import BundleError
-
-    lights = np.asarray(entry["lights"], dtype=np.float64).reshape(-1, 3)
-    views = np.asarray(entry["views"], dtype=np.float64).reshape(-1, 3)
-    r = int(entry["resolution"])
-    atlas = bundle._read(entry["file"])
-    if atlas.shape[2] < 4:
-        raise BundleError(f"{bundle.path}: {entry['file']} has {atlas.shape[2]} channels, the BTF needs RGBA")
-    stack = from_atlas(atlas[..., :4], len(views) * len(lights), (r, r))
-    period = entry.get("period")
-    return BTF(lights=lights, views=views, images=stack.reshape(len(views), len(lights), r, r, 4),
-               bounces=int(entry.get("bounces", 0)), sphere=bool(entry.get("sphere", False)),
-               period=None if period is None else np.asarray(period, dtype=np.float64))

@@ -12,8 +12,8 @@ masking m(p, v) comes from the same shadow structure as the shadows, with
 the view direction in place of the light (no geometry needed, as the thesis
 notes). Approximate shadowing and masking are rescaled per direction so the
 lit and the seen surface project exactly onto the footprint (see
-:func:`_consistent`), which keeps the BRDF energy conserving. L(p, v) is the transport of :mod:`transport` with or without the
-scattering term. A flat Lambertian tile gives exactly albedo/π. The BRDF is
+:func:`_consistent`), which keeps the BRDF energy conserving. L(p, v) is the transport of :mod:`precompute.transport` with or
+without the scattering term. A flat Lambertian tile gives exactly albedo/π. The BRDF is
 in 1/sr without the cosine of the light direction.
 """
 
@@ -23,10 +23,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..visibility.shadows import ellipses as shadows
 from ..core.errors import InputError
 from ..core.progress import Progress, report
 from ..transport import Transport, heightfield_lookup
+from ..visibility import heightfield_scene
+from ..visibility.shadows import ellipses as shadows
 
 SHADOW_MODES = ("interpolated", "ellipse", "rays")
 
@@ -143,8 +144,6 @@ def heightfield_brdf(
     ell = shadows.ellipses(vis) if shadowing == "ellipse" else None
     scene = None
     if shadowing == "rays":
-        from ..visibility import heightfield_scene
-
         scene = heightfield_scene(vis.height, vis.extent, vis.periodic)
     table = heightfield_lookup(vis)
     tr = Transport(table, brdf)

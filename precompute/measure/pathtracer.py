@@ -1,11 +1,14 @@
-"""Reference Monte Carlo path tracer for heightfield tiles.
+"""Reference Monte Carlo path tracer: one bounce loop for every kind of tile.
 
-An independent check of :mod:`transport`: per texel, fresh random directions
-(cosine-weighted around the shading normal) and real rays cast into the
-geometry at every bounce, shadow rays toward the light at every vertex,
-shading from the surface at the actual hit point (bilinearly interpolated
-normal, the material of the texel hit). Nothing is precomputed or shared
-between texels except the scene.
+An independent check of :mod:`precompute.transport`: from each start sample,
+fresh random directions (cosine-weighted around the shading normal) and real
+rays cast into the geometry at every bounce, a real shadow ray toward the
+distant light at every path vertex, shading at the actual hit point.
+Nothing is precomputed or shared between samples except the scene.
+
+The loop (:func:`render`) knows nothing of the geometry: a *scene adapter*
+(:mod:`precompute.measure.pathtracer_adapters`: heightfields, mesh surfaces)
+gives the start points, traces rays and shades hits.
 
 The estimate of order k (light scattered k times before the viewer) is
 returned separately with its standard error, so tests can compare each
@@ -15,7 +18,7 @@ bounce of the dependent-test transport with it within Monte Carlo error.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Optional
+from typing import Optional, Protocol
 
 import numpy as np
 
@@ -23,23 +26,23 @@ from ..core import microbrdf
 from ..core.errors import InputError
 from ..core.microbrdf import MicroBRDF
 from ..core.progress import Progress, report
-from ..core.texels import nearest_texel, sample_bilinear
-from ..visibility import heightfield_normals, heightfield_scene, ray_origins, validate_heightfield
+from ..core.raycast import RayHits
 
 
 @dataclass(frozen=True)
 class ReferenceResult:
-    """Per-texel Monte Carlo estimates by path length.
+    """Per-sample Monte Carlo estimates by path length.
 
     Attributes
     ----------
-    orders : (B+1,H,W,3) float64
+    orders : (B+1,*shape,3) float64
         ``orders[0]`` direct light (sun + environment), ``orders[k]`` light
-        scattered k times inside the geometry.
-    stderr : (B+1,H,W,3) float64
+        scattered k times inside the geometry; ``shape`` is the adapter's
+        sample shape ((H, W) texels, ``surface.shape`` samples).
+    stderr : (B+1,*shape,3) float64
         Standard error of each estimate.
     samples : int
-        Paths per texel.
+        Paths per sample.
     """
 
     orders: np.ndarray
@@ -48,12 +51,44 @@ class ReferenceResult:
 
     @property
     def total(self) -> np.ndarray:
-        """(H,W,3) sum over all orders."""
+        """(*shape,3) sum over all orders."""
         return self.orders.sum(axis=0)
 
 
-def _cosine_directions(normals: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-    """Cosine-distributed unit directions around each normal (R,3) → (R,3)."""
+class PathScene(Protocol):
+    """What the bounce loop needs of a tile (see :mod:`precompute.measure.pathtracer_adapters`)."""
+
+    #: Sample shape the results come back in; prod(shape) start samples.
+    shape: tuple
+    #: Distance shadow and bounce rays start above a hit, along its normal.
+    lift: float
+
+    def default_samples(self) -> np.ndarray:
+        """(R,) int64 flat indices of the samples rendered when none are named."""
+
+    def start(self, samples: np.ndarray) -> tuple:
+        """(origins (R,3) lifted off the surface, unit normals (R,3), flat MicroBRDF) of start samples."""
+
+    def trace(self, origins: np.ndarray, directions: np.ndarray) -> RayHits:
+        """Trace rays through the (periodic) scene."""
+
+    def shade(self, hits: RayHits) -> tuple:
+        """(unit normals (H,3), flat MicroBRDF) at the hits of ``hits``."""
+
+
+def cosine_directions(normals: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """Cosine-distributed unit directions around each normal.
+
+    Parameters
+    ----------
+    normals : (R,3) float64
+        Unit normals.
+    rng : numpy.random.Generator
+
+    Returns
+    -------
+    (R,3) float64
+    """
     r = len(normals)
     u1, u2 = rng.random(r), rng.random(r)
     rad = np.sqrt(u1)
@@ -69,10 +104,13 @@ def _cosine_directions(normals: np.ndarray, rng: np.random.Generator) -> np.ndar
     return local[:, :1] * t + local[:, 1:2] * s + local[:, 2:] * n
 
 
+def _unit(v) -> np.ndarray:
+    a = np.asarray(v, dtype=np.float64)
+    return a / np.linalg.norm(a)
+
+
 def render(
-    height,
-    extent,
-    brdf: MicroBRDF,
+    scene: PathScene,
     light,
     view,
     *,
@@ -80,32 +118,28 @@ def render(
     samples: int = 256,
     irradiance=(1.0, 1.0, 1.0),
     environment=None,
-    periodic: bool = True,
-    texels: Optional[np.ndarray] = None,
+    points: Optional[np.ndarray] = None,
     seed: int = 0,
     progress: Progress = None,
 ) -> ReferenceResult:
-    """Path-trace the radiance each texel sends toward ``view``.
+    """Path-trace the radiance the samples of ``scene`` send toward ``view``.
 
     Parameters
     ----------
-    height : (H,W) float
-    extent : (2,) float
-    brdf : MicroBRDF
-        Per-texel micro BRDF of shape (H, W).
+    scene : PathScene
+        A scene adapter (:mod:`precompute.measure.pathtracer_adapters`).
     light, view : (3,) float
         Directions toward the (distant) light and the viewer.
     bounces : int
         Longest path order to estimate.
     samples : int
-        Paths per texel.
+        Paths per start sample.
     irradiance : (3,) float
         RGB irradiance of the light.
     environment : (3,) float, optional
         Constant radiance of escaped rays.
-    periodic : bool
-    texels : (K,) int, optional
-        Flat texel indices to render (default all); others stay 0.
+    points : (R,) int, optional
+        Flat sample indices to render (default: the adapter's); others stay 0.
     seed : int
     progress : callable, optional
 
@@ -113,54 +147,39 @@ def render(
     -------
     ReferenceResult
     """
-    h, e = validate_heightfield(height, extent)
-    rows, cols = h.shape
-    if brdf.shape != h.shape:
-        raise InputError("micro BRDF and heightfield must have the same resolution")
+    if bounces < 0:
+        raise InputError("bounces must be >= 0")
     rng = np.random.default_rng(seed)
-    scene = heightfield_scene(h, e, periodic)
-    normals = heightfield_normals(h, e, periodic)
-    flat_n = normals.reshape(-1, 3)
-    origins = ray_origins(h, e, normals).reshape(-1, 3)
-    l = np.asarray(light, dtype=np.float64)
-    l = l / np.linalg.norm(l)
-    v = np.asarray(view, dtype=np.float64)
-    v = v / np.linalg.norm(v)
+    l, v = _unit(light), _unit(view)
     irr = np.broadcast_to(np.asarray(irradiance, dtype=np.float64), (3,))
     env = None if environment is None else np.broadcast_to(np.asarray(environment, dtype=np.float64), (3,))
-    fb = brdf.flat()
-    sel = np.arange(rows * cols) if texels is None else np.asarray(texels, dtype=np.int64)
-    lift = 1e-3 * min(e[0] / cols, e[1] / rows)
+    sel = scene.default_samples() if points is None else np.asarray(points, dtype=np.int64)
 
-    def sun(pos, nrm, params, wo, at_eye):
-        """Direct sun light at points toward wo, with a real shadow ray."""
-        sh = scene.trace(pos + lift * nrm, np.broadcast_to(l, pos.shape)).escaped
+    def sun(origin, nrm, params: MicroBRDF, wo, at_eye):
+        """Direct sun light toward wo at lifted points, with a real shadow ray."""
+        lit = scene.trace(origin, np.broadcast_to(l, origin.shape)).escaped
         # Between surface points the outgoing direction is above the true
         # surface by construction (see microbrdf.evaluate).
         f = microbrdf.evaluate(params, nrm, l[None], wo, check_outgoing=at_eye)
-        return f * (np.clip(nrm @ l, 0, None) * sh)[:, None] * irr
+        return f * (np.clip(nrm @ l, 0, None) * lit)[:, None] * irr
 
-    # All paths of all selected texels at once.
-    tex = np.repeat(sel, samples)
-    r = len(tex)
+    # All paths of all selected samples at once.
+    origin, nrm, params = scene.start(np.repeat(sel, samples))
+    r = len(origin)
     acc = np.zeros((bounces + 1, r, 3))
-    pos0 = origins[tex]
-    nrm = flat_n[tex]
-    params = fb.take(tex)
     wo = np.broadcast_to(v, (r, 3)).copy()
-    acc[0] = sun(pos0 - lift * nrm, nrm, params, wo, True)  # sun() lifts the shadow ray itself
+    acc[0] = sun(origin, nrm, params, wo, True)
     throughput = np.ones((r, 3))
     alive = np.arange(r)
-    pos = pos0
     # With an environment, one more ray per path sees it after the last bounce.
     for k in range(1, bounces + 1 + (env is not None)):
         if len(alive) == 0:
             break
-        w = _cosine_directions(nrm, rng)
+        w = cosine_directions(nrm, rng)
         # Estimator f·cos/pdf with pdf = cos/π.
         f = microbrdf.evaluate(params, nrm, w, wo, check_outgoing=(k == 1))
         throughput[alive] *= f * np.pi
-        hits = scene.trace(pos, w)
+        hits = scene.trace(origin, w)
         if env is not None:
             esc = hits.escaped
             acc[k - 1, alive[esc]] += throughput[alive[esc]] * env
@@ -168,24 +187,18 @@ def render(
             break
         ok = hits.hit
         alive = alive[ok]
-        hp = hits.position[ok]  # the true hit point, x/y wrapped into the base period
-        uv = hp[:, :2] / e
-        nrm = sample_bilinear(normals, uv, periodic)
-        nrm /= np.linalg.norm(nrm, axis=1, keepdims=True)
-        params = fb.take(nearest_texel(uv, rows, cols, periodic))
+        nrm, params = scene.shade(hits)
+        origin = hits.position[ok] + scene.lift * nrm  # the true hit point, x/y in the base period
         wo = -w[ok]
-        acc[k, alive] += throughput[alive] * sun(hp, nrm, params, wo, False)
-        pos = hp + lift * nrm
-        report(progress, k / bounces, f"reference bounce {k}/{bounces}")
+        acc[k, alive] += throughput[alive] * sun(origin, nrm, params, wo, False)
+        report(progress, k / max(bounces, 1), f"reference bounce {k}/{bounces}")
     acc = acc.reshape(bounces + 1, len(sel), samples, 3)
     mean = acc.mean(axis=2)
     err = acc.std(axis=2, ddof=1) / np.sqrt(samples) if samples > 1 else np.zeros_like(mean)
-    orders = np.zeros((bounces + 1, rows * cols, 3))
+    shape = tuple(scene.shape)
+    orders = np.zeros((bounces + 1, int(np.prod(shape)), 3))
     stderr = np.zeros_like(orders)
     orders[:, sel] = mean
     stderr[:, sel] = err
-    return ReferenceResult(
-        orders=orders.reshape(bounces + 1, rows, cols, 3),
-        stderr=stderr.reshape(bounces + 1, rows, cols, 3),
-        samples=samples,
-    )
+    return ReferenceResult(orders=orders.reshape((bounces + 1,) + shape + (3,)),
+                           stderr=stderr.reshape((bounces + 1,) + shape + (3,)), samples=samples)

@@ -1,1 +1,29 @@
-"""CPU twins of every node group and shader the add-on builds (tests compare against them)."""
+"""CPU twins of the add-on's node groups: the same formulas, evaluated with numpy.
+
+Renders are checked against them (``tests/addon``) and pipelines can shade
+without Blender.
+
+* :mod:`.sampling` — tile coordinates and texture reads (Closest, Linear, Extend);
+* :mod:`.heightfield_cloth` — :class:`HeightfieldCloth`, the near level of heightfield bundles (thesis 6.3, 6.5);
+* :mod:`.btf_cloth` — :class:`BTFCloth`, the BTF of mesh bundles and the BRDF level of both (thesis 6.1, 7.4.2);
+* :mod:`.grids` — the light and view grids over the hemisphere that BTF cloth blends;
+* :mod:`.lights` — Blender lights' direction and irradiance, and the sRGB display transform.
+"""
+
+from __future__ import annotations
+
+from .btf_cloth import BTF_MIN_ALPHA, BTFCloth
+from .grids import (BTF_ATLAS_BUDGET, EXACT_FIT_RIDGE, btf_grid_size, exact_grid_weights, grid_directions,
+                    grid_taps, grid_to_hemisphere, hemisphere_to_grid)
+from .heightfield_cloth import DEFAULT_SOFTNESS, HORIZON_WIDTH, HeightfieldCloth, ellipse_shadow, horizon, lobe
+from .lights import IRRADIANCE_PER_WATT, LIGHT_KINDS, local_light, to_srgb
+from .sampling import INTERPOLATIONS, pixel_uvs, sample, sample_extend, tile_coordinates
+
+__all__ = [
+    "BTF_ATLAS_BUDGET", "BTF_MIN_ALPHA", "DEFAULT_SOFTNESS", "EXACT_FIT_RIDGE", "HORIZON_WIDTH", "INTERPOLATIONS",
+    "IRRADIANCE_PER_WATT", "LIGHT_KINDS",
+    "BTFCloth", "HeightfieldCloth",
+    "btf_grid_size", "ellipse_shadow", "exact_grid_weights", "grid_directions", "grid_taps", "grid_to_hemisphere",
+    "hemisphere_to_grid", "horizon", "lobe", "local_light", "pixel_uvs", "sample", "sample_extend",
+    "tile_coordinates", "to_srgb",
+]

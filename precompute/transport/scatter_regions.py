@@ -23,9 +23,7 @@ weights are ~one-hot) I(c_k) = I_k. The view direction is fixed to the macro nor
 scattered light is mostly diffuse, and a view dependence would multiply the
 maps (a known limit, see docs/garment-guide.md).
 
-Stored as one RGB half atlas (``scatter_regions.exr``, layout of
-:func:`precompute.bundle.to_atlas`) plus the centres and the exponent in the
-manifest.
+Stored in bundles by :mod:`precompute.bundle.products.scatter_regions`.
 """
 
 from __future__ import annotations
@@ -36,6 +34,10 @@ import numpy as np
 
 from ..core.errors import InputError
 from ..core.progress import Progress, report, scaled
+from ..directions.regions import region_weights
+from ..visibility.shadows import ellipses as shadows
+from .engine import Transport
+from .lookup import heightfield_lookup
 
 #: Default number of region centres (zenith + a ring of 8).
 DEFAULT_COUNT = 9
@@ -43,8 +45,6 @@ DEFAULT_COUNT = 9
 DEFAULT_EXPONENT = 8.0
 #: Polar angle (degrees) of the ring(s) of centres.
 RING_POLAR = (60.0,)
-#: File name of the atlas in the bundle.
-FILENAME = "scatter_regions.exr"
 
 
 @dataclass(frozen=True)
@@ -66,8 +66,8 @@ class ScatterRegions:
     maps: np.ndarray
 
     def weights(self, light) -> np.ndarray:
-        """Normalized weights (..., K) for light directions (..., 3)."""
-        return weights(light, self.centres, self.exponent)
+        """Normalized weights (..., K) for light directions (..., 3): :func:`~precompute.directions.regions.region_weights`."""
+        return region_weights(light, self.centres, self.exponent)
 
     def map_weights(self, light) -> np.ndarray:
         """The factors of the maps in I(l), (..., K): see :func:`map_weights`."""
@@ -92,29 +92,19 @@ def centres(count: int = DEFAULT_COUNT) -> np.ndarray:
     return np.concatenate([[[0.0, 0.0, 1.0]], ring], axis=0)
 
 
-def weights(light, centres_, exponent: float) -> np.ndarray:
-    """Normalized cosine-power weights w_k(l), (..., K) for lights (..., 3).
-
-    Lights are used as given (unit vectors expected); where no centre has
-    a positive cosine all weights are 0.
-    """
-    l = np.asarray(light, dtype=np.float64)
-    c = np.asarray(centres_, dtype=np.float64)
-    p = np.maximum(l @ c.T, 0.0) ** float(exponent)
-    return p / np.maximum(p.sum(axis=-1, keepdims=True), 1e-12)
-
-
 def map_weights(light, centres_, exponent: float) -> np.ndarray:
     """Factors of the maps in ``I(l) = Σ_k a_k(l) I_k``: ``a_k = max(l_z, 0) · w_k(l) / c_k,z`` → (..., K).
 
     Continuous in the light direction, 0 for lights at or below the horizon
-    (l_z ≤ 0), proportional to l_z just above it. Lights are used as given
-    (unit vectors expected).
+    (l_z ≤ 0), proportional to l_z just above it. The weights w_k are
+    :func:`~precompute.directions.regions.region_weights` (a light more
+    than 90° from every centre lies below the horizon, where l_z cuts it);
+    l_z is taken from the light as given (unit vectors expected).
     """
     l = np.asarray(light, dtype=np.float64)
     c = np.asarray(centres_, dtype=np.float64)
     lz = np.maximum(l[..., 2:3], 0.0)
-    return weights(l, c, exponent) * lz / np.maximum(c[:, 2], 1e-6)
+    return region_weights(l, c, exponent) * lz / np.maximum(c[:, 2], 1e-6)
 
 
 def bake(vis, brdf, scene, *, bounces: int, count: int = DEFAULT_COUNT, exponent: float = DEFAULT_EXPONENT,
@@ -139,9 +129,6 @@ def bake(vis, brdf, scene, *, bounces: int, count: int = DEFAULT_COUNT, exponent
     -------
     ScatterRegions
     """
-    from ..visibility.shadows import ellipses as shadows
-    from . import Transport, heightfield_lookup
-
     if not exponent > 0:
         raise InputError(f"the scatter-region exponent must be positive, got {exponent}")
     c = centres(int(count))
@@ -158,28 +145,3 @@ def bake(vis, brdf, scene, *, bounces: int, count: int = DEFAULT_COUNT, exponent
     report(progress, 1.0, f"scatter regions: {len(c)}")
     return ScatterRegions(centres=c, exponent=float(exponent), maps=maps)
 
-
-def write(writer, regions: ScatterRegions) -> dict:
-    """Write the atlas with ``writer`` (a BundleWriter); return the manifest entry."""
-    from ..bundle import to_atlas
-
-    k, h, w, _ = regions.maps.shape
-    return {
-        "file": writer.image(FILENAME, to_atlas(regions.maps), dtype="half", channels=["R", "G", "B"]),
-        "centres": regions.centres.tolist(),
-        "exponent": float(regions.exponent),
-        "layout": {"tiles": int(k), "tile_size": [int(h), int(w)], "columns": int(np.ceil(np.sqrt(k)))},
-        "view": [0.0, 0.0, 1.0],
-        "irradiance": 1.0,
-        "mean": regions.maps.reshape(k, -1, 3).mean(axis=1).tolist(),
-    }
-
-
-def read(bundle, entry: dict) -> ScatterRegions:
-    """The product from a bundle's manifest entry (used by ``Bundle.scatter_regions``)."""
-    from ..bundle import from_atlas
-
-    c = np.asarray(entry["centres"], dtype=np.float64)
-    rows, cols = bundle.tile["resolution"]
-    maps = from_atlas(bundle._read(entry["file"])[..., :3], len(c), (rows, cols))
-    return ScatterRegions(centres=c, exponent=float(entry["exponent"]), maps=maps.astype(np.float32))

@@ -1,9 +1,11 @@
 """Helpers of the cloth-material tests: a tiny preset, a scene with a plane, a camera and a sun."""
 
 import math
+import time
 from pathlib import Path
 
 import bpy
+import numpy as np
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -59,9 +61,15 @@ def bake_tiny(folder: Path) -> Path:
 
 
 def plane_scene(size: int = 32, sun_rotation=(55.0, 0.0, 40.0), strength: float = 2.5, engine='BLENDER_EEVEE'):
-    """A 2×2 plane (UVs 0..1) filling an orthographic camera looking down, a sun, a black world."""
+    """A 2×2 plane (UVs 0..1) filling an orthographic camera looking down, a sun, a black world.
+
+    Cycles renders with one sample on the CPU.
+    """
     scene = bpy.context.scene
     scene.render.engine = engine
+    if engine == 'CYCLES':
+        scene.cycles.samples = 1
+        scene.cycles.device = 'CPU'
     scene.render.resolution_x = scene.render.resolution_y = size
     scene.render.resolution_percentage = 100
     scene.render.dither_intensity = 0.0
@@ -76,19 +84,29 @@ def plane_scene(size: int = 32, sun_rotation=(55.0, 0.0, 40.0), strength: float 
     scene.world = world
     bpy.ops.mesh.primitive_plane_add(size=2)
     plane = bpy.context.object
+    sun = camera_and_sun(2.0, strength, sun_rotation)
+    sun.data.angle = 0.0
+    bpy.context.view_layer.update()
+    return plane, sun
+
+
+def camera_and_sun(ortho_scale: float, strength: float, sun_rotation):
+    """The scene's camera, orthographic, 5 above the origin looking down; and a sun, which is returned.
+
+    ``sun_rotation`` is the sun's Euler rotation in degrees.
+    """
+    scene = bpy.context.scene
     cam = bpy.data.objects.new("camera", bpy.data.cameras.new("camera"))
     scene.collection.objects.link(cam)
     cam.data.type = 'ORTHO'
-    cam.data.ortho_scale = 2.0
+    cam.data.ortho_scale = ortho_scale
     cam.location = (0.0, 0.0, 5.0)
     scene.camera = cam
     sun = bpy.data.objects.new("sun", bpy.data.lights.new("sun", 'SUN'))
     scene.collection.objects.link(sun)
     sun.data.energy = strength
-    sun.data.angle = 0.0
     sun.rotation_euler = tuple(math.radians(a) for a in sun_rotation)
-    bpy.context.view_layer.update()
-    return plane, sun
+    return sun
 
 
 def render_png(path: Path):
@@ -100,3 +118,20 @@ def render_png(path: Path):
     bpy.ops.render.render(write_still=True)
     buf = oiio.ImageBuf(str(path))
     return buf.get_pixels(oiio.FLOAT)[::-1, :, :3]
+
+
+def render_against(path: Path, ref, label: str):
+    """Render the scene to ``path`` and print how far it is from ``ref``, the CPU model's sRGB image.
+
+    Returns
+    -------
+    (render, diff)
+        The render (H,W,3) float, row 0 at the bottom, and ``|render - ref|``.
+    """
+    t0 = time.perf_counter()
+    gpu = render_png(path)
+    seconds = time.perf_counter() - t0
+    diff = np.abs(gpu - ref)
+    print(f"{label}: max |GPU - CPU| = {diff.max() * 255:.2f}/255, mean {diff.mean() * 255:.3f}/255, "
+          f"render {seconds:.1f} s")
+    return gpu, diff

@@ -40,6 +40,15 @@ def user_resources() -> Path:
     return Path(_USER_RESOURCES)
 
 
+@pytest.fixture
+def private_tmp(tmp_path, monkeypatch):
+    """Temporary files of the operator go to a folder of this test, to check they are removed."""
+    tmp = tmp_path / "tmp"
+    tmp.mkdir()
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp))
+    return tmp
+
+
 @pytest.fixture(autouse=True)
 def empty_file():
     """Every test starts from an empty file without orphan data."""

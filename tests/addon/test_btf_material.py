@@ -5,7 +5,7 @@ mesh tile (which has holes between the yarns) is baked once per module with
 the CLI. As in ``test_cloth_gpu.py`` a 2×2 plane fills an orthographic
 camera looking down; Tiling 2 on 16² images puts every pixel centre of the
 32×32 render on a texel centre and the atlas is sampled Closest, so each
-pixel is one texel of the CPU model (``cloth_model.BTFCloth``). The light
+pixel is one texel of the CPU model (``precompute.shading.BTFCloth``). The light
 and view grids are 4×4: the view from the zenith lies in the middle of a
 grid cell, so the view blend uses all four nodes. Two EEVEE renders (the
 per-light and the key-light mode), one tiny Cycles render. The distance
@@ -62,9 +62,9 @@ def btf_bundle(source_addon, tmp_path_factory):
 
 def open_model(path):
     from loomlight.precompute import bundle
-    from loomlight.precompute.shading import cloth_model
+    from loomlight.precompute import shading
 
-    return cloth_model.BTFCloth.from_bundle(bundle.open(path), GRID)
+    return shading.BTFCloth.from_bundle(bundle.open(path), GRID)
 
 
 def data_state():
@@ -75,19 +75,21 @@ def data_state():
 # -- node group ------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_group_build_is_idempotent_and_failure_leaves_nothing(btf_bundle, monkeypatch):
-    from loomlight.addon import bundles, nodes_btf
+    from loomlight.addon.data import bundle_images
+    from loomlight.addon.nodes import btf_cloth
     from loomlight.precompute import bundle
 
     b = bundle.open(btf_bundle)
-    image, model = bundles.btf_image(b, GRID)
-    g1 = nodes_btf.build(b, image, model)
+    image, model = bundle_images.btf_image(b, GRID)
+    g1 = btf_cloth.build(b, image, model)
     n1, names = len(g1.nodes), {n.name for n in g1.nodes}
-    image2, model2 = bundles.btf_image(b, GRID)
-    g2 = nodes_btf.build(b, image2, model2)
+    image2, model2 = bundle_images.btf_image(b, GRID)
+    g2 = btf_cloth.build(b, image2, model2)
     assert image2 == image, "the atlas image is reused"
     assert g1 == g2 and len(g2.nodes) == n1 and {n.name for n in g2.nodes} == names
-    assert [t.name for t in bpy.data.node_groups] == [nodes_btf.group_name(b.name)]
+    assert [t.name for t in bpy.data.node_groups] == [btf_cloth.group_name(b.name)]
     assert tuple(image.size) == ((GRID * GRID + 1) * 18, GRID * GRID * 18)
     inputs = [s.name for s in g2.interface.items_tree if s.item_type == 'SOCKET' and s.in_out == 'INPUT']
     assert inputs[:4] == ["UV", "Tiling", "Strength", "Tint"]
@@ -97,14 +99,15 @@ def test_group_build_is_idempotent_and_failure_leaves_nothing(btf_bundle, monkey
     def broken(*args, **kwargs):
         raise RuntimeError("boom")
 
-    monkeypatch.setattr(nodes_btf, "_grid_taps", broken)
+    monkeypatch.setattr(btf_cloth, "_grid_taps", broken)
     with pytest.raises(RuntimeError):
-        nodes_btf.build(b, image, model)
+        btf_cloth.build(b, image, model)
     assert len(bpy.data.node_groups) == 0
 
 
+@pytest.mark.slow
 def test_apply_picks_btf_and_remove_cleans_up(btf_bundle):
-    from loomlight.addon import panels
+    from loomlight.addon.ui import panels
     from tests.addon.test_materials import _FakeLayout
 
     bpy.ops.mesh.primitive_plane_add()
@@ -159,10 +162,10 @@ def test_corrupt_bundle_is_reported_and_changes_nothing(btf_bundle, tmp_path, da
 
 def test_interpolation_is_continuous_as_the_light_rotates(btf_bundle):
     """Rotating the light by 0.25° steps: no jump above the bilinear bound of the grid data."""
-    from loomlight.precompute.shading import cloth_model
+    from loomlight.precompute import shading
 
     model = open_model(btf_bundle)
-    uv = cloth_model.pixel_uvs(16, 16)
+    uv = shading.pixel_uvs(16, 16)
     # A ring at 50° from the normal, then a meridian through the zenith (where p has no pole).
     az = np.radians(np.arange(0.0, 360.0, 0.25))
     ring = np.stack([np.sin(np.radians(50)) * np.cos(az), np.sin(np.radians(50)) * np.sin(az),
@@ -178,7 +181,7 @@ def test_interpolation_is_continuous_as_the_light_rotates(btf_bundle):
     for path in (ring, meridian):
         vals = np.stack([model.lookup(uv, l, view)[..., :3] for l in path])
         jumps = np.abs(np.diff(vals, axis=0)).max(axis=(1, 2, 3))
-        c = (cloth_model.hemisphere_to_grid(path) + 1) * 0.5 * (g - 1)
+        c = (shading.hemisphere_to_grid(path) + 1) * 0.5 * (g - 1)
         step = np.abs(np.diff(c, axis=0)).sum(axis=1)  # |Δc_x| + |Δc_y| per step
         bound = step * d_max + 1e-6
         assert np.all(jumps <= bound), f"jump {jumps.max():.4f} above the bilinear bound"
@@ -191,12 +194,12 @@ def test_cpu_reference_matches_the_btf_at_grid_nodes(btf_bundle):
     """At a grid node the blend is the resampled BTF itself (precompute.measure.btf.sample there)."""
     from loomlight.precompute import bundle
     from loomlight.precompute.measure import btf
-    from loomlight.precompute.shading import cloth_model
+    from loomlight.precompute import shading
 
     model = open_model(btf_bundle)
     b = bundle.open(btf_bundle)
-    uv = cloth_model.pixel_uvs(16, 16)
-    dirs = cloth_model.grid_directions(GRID)
+    uv = shading.pixel_uvs(16, 16)
+    dirs = shading.grid_directions(GRID)
     l, v = dirs[5], dirs[10]  # interior nodes
     got = model.lookup(uv, l, v)
     want = btf.sample(b.btf, uv, l, v)
@@ -207,14 +210,14 @@ def test_cpu_reference_matches_the_btf_at_grid_nodes(btf_bundle):
 
 
 def btf_material(bundle_path, plane, *, per_light: bool):
-    from loomlight.addon import materials, nodes_btf
+    from loomlight.addon.nodes import btf_cloth, materials
     from loomlight.precompute import bundle
 
     b = bundle.open(bundle_path)
     mat = materials.build_btf_material(b, bpy.context.scene, interpolation='Closest', tiling=TILING, grid=GRID)
     plane.data.materials.append(mat)
     if not per_light:
-        group = mat.node_tree.nodes[nodes_btf.group_name(b.name)]
+        group = mat.node_tree.nodes[btf_cloth.group_name(b.name)]
         mat.node_tree.links.new(group.outputs["Key Light"], mat.node_tree.nodes["EEVEE Output"].inputs["Surface"])
     return mat
 
@@ -224,67 +227,56 @@ def world_colour(colour):
 
 
 def reference(model, sun, *, strength=1.0):
-    from loomlight.precompute.shading import cloth_model
+    from loomlight.precompute import shading
 
     light = np.array(sun.matrix_world.to_3x3().col[2])
     e = sun.data.energy * np.array(sun.data.color)
-    lin = model.shade(cloth_model.pixel_uvs(SIZE, SIZE), light, (0.0, 0.0, 1.0), e, tiling=TILING,
+    lin = model.shade(shading.pixel_uvs(SIZE, SIZE), light, (0.0, 0.0, 1.0), e, tiling=TILING,
                       ambient=WORLD, background=WORLD, strength=strength)
-    return np.round(cloth_model.to_srgb(lin) * 255.0) / 255.0
+    return np.round(shading.to_srgb(lin) * 255.0) / 255.0
 
 
-@pytest.mark.skipif(not hasattr(bpy.types, "ShaderNodeLightAccumulation"), reason="needs EEVEE's per-light nodes")
+@pytest.mark.slow
 def test_per_light_eevee_matches_cpu_model_and_shows_the_holes(btf_bundle, tmp_path):
-    from loomlight.precompute.shading import cloth_model
+    from loomlight.precompute import shading
 
     plane, sun = _cloth.plane_scene(SIZE, sun_rotation=(50.0, 0.0, 30.0), strength=2.5)
     world_colour(WORLD)
     mat = btf_material(btf_bundle, plane, per_light=True)
     assert mat.loomlight.light_mode == 'PER_LIGHT'
-    t0 = time.perf_counter()
-    gpu = _cloth.render_png(tmp_path / "btf_per_light.png")
-    seconds = time.perf_counter() - t0
     model = open_model(btf_bundle)
     ref = reference(model, sun)
-    diff = np.abs(gpu - ref)
-    print(f"BTF per-light: max |GPU - CPU| = {diff.max() * 255:.2f}/255, mean {diff.mean() * 255:.3f}/255, "
-          f"render {seconds:.1f} s")
+    gpu, diff = _cloth.render_against(tmp_path / "btf_per_light.png", ref, "BTF per-light")
     assert ref.max() > 0.3, "the test scene should be lit"
     assert diff.max() <= TOLERANCE + 1e-6
     # Holes: where the coverage is low the background shows through (and closing them changes those pixels).
-    alpha = model.lookup(cloth_model.pixel_uvs(SIZE, SIZE), (0, 0, 1), (0, 0, 1), tiling=TILING)[..., 3]
+    alpha = model.lookup(shading.pixel_uvs(SIZE, SIZE), (0, 0, 1), (0, 0, 1), tiling=TILING)[..., 3]
     holes = alpha < 0.2
     print(f"coverage from the zenith: min {alpha.min():.3f}, {holes.sum()} hole pixels (< 0.2)")
     assert holes.sum() >= 8, "the plain weave has holes between the yarns"
-    bg = cloth_model.to_srgb(np.asarray(WORLD))
+    bg = shading.to_srgb(np.asarray(WORLD))
     assert np.all(gpu[holes][:, 2] > gpu[holes][:, 0]), "blue background through the holes"
     closed = reference(model, sun, strength=0.0)  # holes closed: the yarn colour there
     assert np.all(np.abs(closed[holes] - bg).max(axis=-1) > np.abs(gpu[holes] - bg).max(axis=-1))
 
 
+@pytest.mark.slow
 def test_key_light_eevee_matches_cpu_model(btf_bundle, tmp_path):
     plane, sun = _cloth.plane_scene(SIZE, sun_rotation=(35.0, 0.0, -110.0), strength=3.0)
     world_colour(WORLD)
     sun.data.color = (1.0, 0.9, 0.8)
     btf_material(btf_bundle, plane, per_light=False)
-    t0 = time.perf_counter()
-    gpu = _cloth.render_png(tmp_path / "btf_key_light.png")
-    seconds = time.perf_counter() - t0
-    ref = reference(open_model(btf_bundle), sun)
-    diff = np.abs(gpu - ref)
-    print(f"BTF key light: max |GPU - CPU| = {diff.max() * 255:.2f}/255, mean {diff.mean() * 255:.3f}/255, "
-          f"render {seconds:.1f} s")
+    _gpu, diff = _cloth.render_against(tmp_path / "btf_key_light.png", reference(open_model(btf_bundle), sun),
+                                       "BTF key light")
     assert diff.max() <= TOLERANCE + 1e-6
 
 
 def test_cycles_renders_the_btf_material(btf_bundle, tmp_path):
-    from loomlight.addon import materials
+    from loomlight.addon.nodes import materials
     from loomlight.precompute import bundle
 
     plane, sun = _cloth.plane_scene(16, engine='CYCLES')
     scene = bpy.context.scene
-    scene.cycles.samples = 1
-    scene.cycles.device = 'CPU'
     plane.data.materials.append(materials.build_btf_material(bundle.open(btf_bundle), scene))
     t0 = time.perf_counter()
     pixels = _cloth.render_png(tmp_path / "btf_cycles.png")
@@ -296,7 +288,7 @@ def test_cycles_renders_the_btf_material(btf_bundle, tmp_path):
 
 
 def lod_material(bundle_path, *, near=5.0, far=20.0, grid=GRID):
-    from loomlight.addon import materials
+    from loomlight.addon.nodes import materials
     from loomlight.precompute import bundle
 
     scene = bpy.context.scene
@@ -306,8 +298,10 @@ def lod_material(bundle_path, *, near=5.0, far=20.0, grid=GRID):
                                         grid=grid)
 
 
+@pytest.mark.slow
 def test_distance_blend_is_built_idempotently_from_the_same_bundle(lod_bundle):
-    from loomlight.addon import lod, materials, nodes_btf, panels
+    from loomlight.addon.nodes import brdf_level, btf_cloth, materials
+    from loomlight.addon.ui import panels
     from loomlight.precompute import bundle
     from tests.addon.test_materials import _FakeLayout
 
@@ -318,12 +312,12 @@ def test_distance_blend_is_built_idempotently_from_the_same_bundle(lod_bundle):
     bpy.context.object.data.materials.append(mat)
     tree = mat.node_tree
     groups = {n.node_tree.name: n.node_tree for n in tree.nodes if n.bl_idname == "ShaderNodeGroup"}
-    assert set(groups) == {nodes_btf.group_name(b.name), lod.group_name(b.name)}
-    far = groups[lod.group_name(b.name)]
-    assert far["loomlight_builder"] == lod.BUILDER and list(far["loomlight_btf_grid"]) == [GRID, GRID]
+    assert set(groups) == {btf_cloth.group_name(b.name), brdf_level.group_name(b.name)}
+    far = groups[brdf_level.group_name(b.name)]
+    assert far["loomlight_builder"] == brdf_level.BUILDER and list(far["loomlight_btf_grid"]) == [GRID, GRID]
     assert sum(n.bl_idname == "ShaderNodeMixShader" and n.inputs[0].is_linked
                and n.inputs[0].links[0].from_node.bl_idname == "ShaderNodeMapRange" for n in tree.nodes) == 2
-    assert panels.level_blend(mat) == (5.0, 20.0)
+    assert materials.level_blend(mat) == (5.0, 20.0)
     log = []
     panels.draw_settings(_FakeLayout(log), bpy.context)
     assert any(text.startswith("Distance blend") for text in log)
@@ -335,7 +329,7 @@ def test_distance_blend_is_built_idempotently_from_the_same_bundle(lod_bundle):
     # The BRDF-level material of the same bundle is that group (the BTF grids, holes: blended).
     brdf = materials.build_brdf_material(b, bpy.context.scene)
     assert brdf.loomlight.kind == 'BRDF'
-    assert lod.group_name(b.name) in {n.name for n in brdf.node_tree.nodes}
+    assert brdf_level.group_name(b.name) in {n.name for n in brdf.node_tree.nodes}
     assert list(far["loomlight_btf_grid"]) == [GRID, GRID], "the BTF material's grids are kept"
     if hasattr(brdf, "surface_render_method"):
         assert brdf.surface_render_method == 'BLENDED'
@@ -351,32 +345,23 @@ def test_distance_blend_needs_the_brdf_and_changes_nothing_without_it(btf_bundle
     assert data_state() == before
 
 
-@pytest.mark.skipif(not hasattr(bpy.types, "ShaderNodeLightAccumulation"), reason="needs EEVEE's per-light nodes")
+@pytest.mark.slow
 def test_far_level_eevee_matches_the_cpu_model(lod_bundle, tmp_path):
     """Beyond Far (the camera is 5 away): the BRDF level alone, against ``BTFCloth.from_brdf``'s shading."""
-    from loomlight.addon import lod
+    from loomlight.addon.nodes import brdf_level
     from loomlight.precompute import bundle
 
     plane, sun = _cloth.plane_scene(SIZE, sun_rotation=(45.0, 0.0, 60.0), strength=2.5)
     world_colour(WORLD)
     plane.data.materials.append(lod_material(lod_bundle, near=0.5, far=1.0))
-    t0 = time.perf_counter()
-    gpu = _cloth.render_png(tmp_path / "btf_far.png")
-    seconds = time.perf_counter() - t0
-    b = bundle.open(lod_bundle)
-    far = lod.level_model(b, (GRID, GRID))
-    ref = reference(far, sun)
-    diff = np.abs(gpu - ref)
-    print(f"BTF far level (per-light): max |GPU - CPU| = {diff.max() * 255:.2f}/255, render {seconds:.1f} s")
+    ref = reference(brdf_level.level_model(bundle.open(lod_bundle), (GRID, GRID)), sun)
+    _gpu, diff = _cloth.render_against(tmp_path / "btf_far.png", ref, "BTF far level (per-light)")
     assert ref.max() > 0.2
     assert diff.max() <= TOLERANCE + 1e-6
 
 
 def test_cycles_renders_the_btf_material_with_distance_blend(lod_bundle, tmp_path):
     plane, sun = _cloth.plane_scene(16, engine='CYCLES')
-    scene = bpy.context.scene
-    scene.cycles.samples = 1
-    scene.cycles.device = 'CPU'
     plane.data.materials.append(lod_material(lod_bundle, near=4.0, far=6.0))  # the camera is in between
     t0 = time.perf_counter()
     pixels = _cloth.render_png(tmp_path / "btf_lod_cycles.png")

@@ -5,8 +5,8 @@ BSDF has radiance E/π; ``docs/blender-light-units.md``): a sun of strength S
 gives irradiance E = S, a point or spot light of power P gives
 E = P/(4π d²) on a surface facing it (inside a spot's cone, with Blender's
 smoothstep blend), a small area light E = P·cos θ_e/(π d²).
-``cloth_model.local_light`` states them, the materials' key-light drivers and
-``nodes_common.key_light_terms`` apply them; the tests check all three.
+``precompute.shading.local_light`` states them, the materials' key-light drivers and
+``nodes.lights.key_light_terms`` apply them; the tests check all three.
 
 Scene: the 2×2 plane of ``_cloth.plane_scene`` (UVs 0..1) filling an
 orthographic camera; Tiling 2 on the 16×16 tile puts every pixel centre on a
@@ -54,8 +54,6 @@ def cycles_scene(size=SIZE):
     plane, sun = _cloth.plane_scene(size, engine='CYCLES')
     scene = bpy.context.scene
     c = scene.cycles
-    c.device = 'CPU'
-    c.samples = 1
     c.use_adaptive_sampling = False
     c.use_denoising = False
     c.max_bounces = 0
@@ -99,18 +97,18 @@ def render_exr(path):
 
 def pixel_points(size=SIZE):
     """World positions of the pixel centres on the plane (z = 0), (H,W,3), and their UVs (H,W,2)."""
-    from loomlight.precompute.shading import cloth_model
+    from loomlight.precompute import shading
 
-    uv = cloth_model.pixel_uvs(size, size)
+    uv = shading.pixel_uvs(size, size)
     return np.concatenate([uv * 2.0 - 1.0, np.zeros(uv.shape[:-1] + (1,))], axis=-1), uv
 
 
 def light_terms(light, points):
-    from loomlight.precompute.shading import cloth_model
+    from loomlight.precompute import shading
 
     m = light.matrix_world
     d = light.data
-    return cloth_model.local_light(d.type, d.energy, tuple(d.color), tuple(m.translation), tuple(m.to_3x3().col[2]),
+    return shading.local_light(d.type, d.energy, tuple(d.color), tuple(m.translation), tuple(m.to_3x3().col[2]),
                                    points, spot_size=getattr(d, "spot_size", math.pi),
                                    spot_blend=getattr(d, "spot_blend", 0.0))
 
@@ -118,9 +116,9 @@ def light_terms(light, points):
 def reference(bundle_path, light):
     """The CPU model per pixel (a local light has its own direction and irradiance at every pixel)."""
     from loomlight.precompute import bundle
-    from loomlight.precompute.shading import cloth_model
+    from loomlight.precompute import shading
 
-    model = cloth_model.HeightfieldCloth.from_bundle(bundle.open(bundle_path))
+    model = shading.HeightfieldCloth.from_bundle(bundle.open(bundle_path))
     points, uv = pixel_points()
     l, e = light_terms(light, points)
     if light.data.type == 'SUN':
@@ -133,13 +131,13 @@ def reference(bundle_path, light):
 
 
 def srgb_diff(a, b):
-    from loomlight.precompute.shading import cloth_model
+    from loomlight.precompute import shading
 
-    return np.abs(cloth_model.to_srgb(a) - cloth_model.to_srgb(b))
+    return np.abs(shading.to_srgb(a) - shading.to_srgb(b))
 
 
 def heightfield_material(bundle_path, plane, light):
-    from loomlight.addon import materials
+    from loomlight.addon.nodes import materials
     from loomlight.precompute import bundle
 
     mat = materials.build_heightfield_material(bundle.open(bundle_path), bpy.context.scene, interpolation='Closest',
@@ -150,7 +148,7 @@ def heightfield_material(bundle_path, plane, light):
 
 @pytest.mark.parametrize("kind", ['SUN', 'POINT', 'SPOT', 'AREA'])
 def test_blender_light_units_in_cycles(source_addon, tmp_path, kind):
-    """A white Diffuse BSDF in Cycles has radiance E·cos θ/π with E from ``cloth_model.local_light``."""
+    """A white Diffuse BSDF in Cycles has radiance E·cos θ/π with E from ``precompute.shading.local_light``."""
     plane, sun = cycles_scene(16)
     if kind == 'SUN':
         light = sun
@@ -211,21 +209,16 @@ def test_cycles_key_light_local_lights_match_cpu_model(tiny_bundle, tmp_path, ki
     assert diff.max() <= TOLERANCE
 
 
-@pytest.mark.skipif(not hasattr(bpy.types, "ShaderNodeLightAccumulation"), reason="needs EEVEE's per-light nodes")
+@pytest.mark.slow
 def test_per_light_eevee_point_light_matches_cpu_model(tiny_bundle, tmp_path):
     plane, sun = _cloth.plane_scene(SIZE)
     bpy.data.objects.remove(sun)
     light = add_light('POINT', location=(0.0, 0.3, 1.2))
     mat = heightfield_material(tiny_bundle, plane, light)
     assert mat.loomlight.light_mode == 'PER_LIGHT'
-    t0 = time.perf_counter()
-    gpu = _cloth.render_png(tmp_path / "eevee_point.png")
-    seconds = time.perf_counter() - t0
-    from loomlight.precompute.shading import cloth_model
+    from loomlight.precompute import shading
 
-    ref = np.round(cloth_model.to_srgb(reference(tiny_bundle, light)) * 255.0) / 255.0
-    diff = np.abs(gpu - ref)
-    print(f"EEVEE per-light, point light: max |GPU - CPU| = {diff.max() * 255:.2f}/255, "
-          f"mean {diff.mean() * 255:.3f}/255, render {seconds:.1f} s")
+    ref = np.round(shading.to_srgb(reference(tiny_bundle, light)) * 255.0) / 255.0
+    _gpu, diff = _cloth.render_against(tmp_path / "eevee_point.png", ref, "EEVEE per-light, point light")
     assert ref.max() > 0.3 and ref.min() < 0.1
     assert diff.max() <= EEVEE_TOLERANCE + 1e-6

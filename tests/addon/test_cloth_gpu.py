@@ -1,4 +1,4 @@
-"""The GPU path matches the CPU model: EEVEE renders of a flat plane vs ``precompute.shading.cloth_model``.
+"""The GPU path matches the CPU model: EEVEE renders of a flat plane vs ``precompute.shading``.
 
 A 2×2 plane with UVs 0..1 fills an orthographic camera looking straight
 down; Tiling 2 on a 16×16 tile puts every pixel centre of the 32×32 image on
@@ -8,11 +8,9 @@ transform "Standard", no dither: the 8-bit pixels must be within 2/255 of the
 CPU model's sRGB-encoded radiance. EEVEE takes a few seconds per render here
 (software GL), so there are two renders: the per-light mode (sun 35° above
 the plane) and the key-light mode with a low sun (4° above the plane, inside
-the horizon ramp of ``cloth_model.horizon``, where the indirect light is
+the horizon ramp of ``precompute.shading.horizon``, where the indirect light is
 scaled by l_z: both go through the same node code in the two modes).
 """
-
-import time
 
 import bpy
 import numpy as np
@@ -32,17 +30,17 @@ def tiny_bundle(source_addon, tmp_path_factory):
 
 def reference(bundle_path, sun, *, key_light=False):
     from loomlight.precompute import bundle
-    from loomlight.precompute.shading import cloth_model
+    from loomlight.precompute import shading
 
-    model = cloth_model.HeightfieldCloth.from_bundle(bundle.open(bundle_path))
+    model = shading.HeightfieldCloth.from_bundle(bundle.open(bundle_path))
     light = np.array(sun.matrix_world.to_3x3().col[2])
     e = sun.data.energy * np.array(sun.data.color)
-    lin = model.shade(cloth_model.pixel_uvs(SIZE, SIZE), light, (0.0, 0.0, 1.0), e, tiling=TILING)
-    return np.round(cloth_model.to_srgb(lin) * 255.0) / 255.0
+    lin = model.shade(shading.pixel_uvs(SIZE, SIZE), light, (0.0, 0.0, 1.0), e, tiling=TILING)
+    return np.round(shading.to_srgb(lin) * 255.0) / 255.0
 
 
 def heightfield_material(bundle_path, plane, *, per_light: bool):
-    from loomlight.addon import bundles, materials, nodes_common, nodes_heightfield
+    from loomlight.addon.nodes import heightfield_cloth, materials
     from loomlight.precompute import bundle
 
     b = bundle.open(bundle_path)
@@ -51,41 +49,32 @@ def heightfield_material(bundle_path, plane, *, per_light: bool):
     plane.data.materials.append(mat)
     if not per_light:
         eevee = mat.node_tree.nodes["EEVEE Output"]
-        group = mat.node_tree.nodes[nodes_heightfield.group_name(b.name)]
+        group = mat.node_tree.nodes[heightfield_cloth.group_name(b.name)]
         mat.node_tree.links.new(group.outputs["Key Light"], eevee.inputs["Surface"])
     return mat
 
 
-@pytest.mark.skipif(not hasattr(bpy.types, "ShaderNodeLightAccumulation"), reason="needs EEVEE's per-light nodes")
+@pytest.mark.slow
 def test_per_light_eevee_matches_cpu_model(tiny_bundle, tmp_path):
     plane, sun = _cloth.plane_scene(SIZE)
     mat = heightfield_material(tiny_bundle, plane, per_light=True)
     assert mat.loomlight.light_mode == 'PER_LIGHT'
-    t0 = time.perf_counter()
-    gpu = _cloth.render_png(tmp_path / "per_light.png")
-    seconds = time.perf_counter() - t0
     ref = reference(tiny_bundle, sun)
-    diff = np.abs(gpu - ref)
-    print(f"per-light: max |GPU - CPU| = {diff.max() * 255:.2f}/255, mean {diff.mean() * 255:.3f}/255, "
-          f"render {seconds:.1f} s")
+    _gpu, diff = _cloth.render_against(tmp_path / "per_light.png", ref, "per-light")
     assert ref.max() > 0.3 and ref.min() < 0.1, "the test scene should show light and shadow"
     assert diff.max() <= TOLERANCE + 1e-6
 
 
+@pytest.mark.slow
 def test_key_light_eevee_matches_cpu_model(tiny_bundle, tmp_path):
-    from loomlight.precompute.shading import cloth_model
+    from loomlight.precompute import shading
 
     plane, sun = _cloth.plane_scene(SIZE, sun_rotation=(86.0, 0.0, -120.0), strength=3.0)
     lz = float(sun.matrix_world.to_3x3().col[2][2])
-    assert 0.0 < cloth_model.horizon(lz) < 0.9, "the sun should be inside the horizon ramp"
+    assert 0.0 < shading.horizon(lz) < 0.9, "the sun should be inside the horizon ramp"
     sun.data.color = (1.0, 0.9, 0.8)
     heightfield_material(tiny_bundle, plane, per_light=False)
-    t0 = time.perf_counter()
-    gpu = _cloth.render_png(tmp_path / "key_light.png")
-    seconds = time.perf_counter() - t0
     ref = reference(tiny_bundle, sun)
-    diff = np.abs(gpu - ref)
-    print(f"key light: max |GPU - CPU| = {diff.max() * 255:.2f}/255, mean {diff.mean() * 255:.3f}/255, "
-          f"render {seconds:.1f} s")
+    _gpu, diff = _cloth.render_against(tmp_path / "key_light.png", ref, "key light")
     assert ref.max() > 0.1, "the low sun should still light the tops of the yarns"
     assert diff.max() <= TOLERANCE + 1e-6

@@ -75,7 +75,7 @@ def installed(built_zip, state, user_resources):
 
 def test_zip_contents(built_zip, build_tool):
     names = set(zipfile.ZipFile(built_zip).namelist())
-    assert {"blender_manifest.toml", "__init__.py", "addon/__init__.py", "addon/jobs.py", "addon/operators.py",
+    assert {"blender_manifest.toml", "__init__.py", "addon/__init__.py", "addon/ops/jobs.py", "addon/ops/bake_heightfield.py",
             "precompute/__init__.py"} <= names
     wheels = sorted(n for n in names if n.endswith(".whl"))
     assert [w.split("/")[1].split("-")[0] + "-" + w.split("-")[2] for w in wheels] == [
@@ -95,13 +95,13 @@ def test_installed_and_enabled(installed, user_resources, is_registered):
     assert ADDON in bpy.context.preferences.addons
     assert addon_utils.check(ADDON) == (True, True)
     assert is_registered(OPERATOR)
-    assert bpy.types.LOOMLIGHT_OT_bake_heightfield.__module__ == ADDON + ".addon.operators"
+    assert bpy.types.LOOMLIGHT_OT_bake_heightfield.__module__ == ADDON + ".addon.ops.bake_heightfield"
     # The wheels were unpacked where Blender puts them, and that folder is on sys.path.
     site = next((user_resources / "extensions" / ".local" / "lib").glob("python3.*/site-packages"))
     assert (site / "embreex").is_dir() and any(site.glob("xatlas*.so"))
     assert str(site) in sys.path
     # The worker would see the installed copy of the backend, and these wheels.
-    jobs = sys.modules[ADDON + ".addon.jobs"]
+    jobs = sys.modules[ADDON + ".addon.ops.jobs"]
     paths = jobs.backend_env()["PYTHONPATH"].split(os.pathsep)
     assert Path(paths[0]) == user_resources / "extensions" / "user_default" / "loomlight"
     assert str(site) in paths
@@ -144,7 +144,7 @@ def test_bake_in_background(installed, user_resources, tmp_path):
     manifest = importlib.import_module(ADDON + ".precompute.bundle").open(out).manifest
     assert isinstance(manifest, dict)
     assert (root / "precompute" / "__main__.py").is_file()
-    jobs = sys.modules[ADDON + ".addon.jobs"]
+    jobs = sys.modules[ADDON + ".addon.ops.jobs"]
     proc = subprocess.run(jobs.backend_argv("inspect", str(out), "--json"), cwd=tmp_path, env=jobs.backend_env(),
                           capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr
@@ -155,13 +155,14 @@ def test_worker_bake_and_cancel(installed, user_resources, tmp_path):
     """The modal path's worker, with the installed extension's backend CLI."""
     root = user_resources / "extensions" / "user_default" / "loomlight"
     assert (root / "precompute" / "__main__.py").is_file()
-    jobs = sys.modules[ADDON + ".addon.jobs"]
-    operators = sys.modules[ADDON + ".addon.operators"]
+    jobs = sys.modules[ADDON + ".addon.ops.jobs"]
+    height_images = sys.modules[ADDON + ".addon.data.height_images"]
+    job_presets = sys.modules[ADDON + ".addon.data.job_presets"]
     heights = sine_image(32)
     exr = tmp_path / "h.exr"
-    operators.write_height_exr(exr, operators.image_heights(heights))
+    height_images.write_height_exr(exr, height_images.image_heights(heights))
     preset = tmp_path / "job.toml"
-    preset.write_text(operators.heightfield_preset_toml(
+    preset.write_text(job_presets.heightfield_preset_toml(
         image_file=exr, resolution=(32, 32), extent=(1.0, 1.0), periodic=True, height_scale=1.0, directions=16, bounces=1))
 
     out = tmp_path / "worker.loom"
@@ -179,13 +180,12 @@ def test_worker_bake_and_cancel(installed, user_resources, tmp_path):
     worker = jobs.Worker(jobs.backend_argv("bake", str(big), "--out", str(out2), "--progress-format", "json"),
                          cwd=tmp_path, env=jobs.backend_env())
     worker.start()
+    # Into the work proper: a progress line past the start, while the worker still runs.
     end = time.monotonic() + 120
-    while time.monotonic() < end and not worker.finished and not any(
-            isinstance(e, jobs.ProgressEvent) for e in worker.poll()):
+    while not any(isinstance(e, jobs.ProgressEvent) and e.fraction > 0 for e in worker.poll()):
+        assert time.monotonic() < end and not worker.finished, ("no progress before the end", list(worker.tail))
         time.sleep(0.02)
-    time.sleep(0.3)  # into the work proper
-    if worker.finished:
-        pytest.skip("the bake finished before it could be cancelled")
+    assert not worker.finished, "the bake finished before it could be cancelled"
     worker.cancel()
     assert worker.returncode != 0 and not worker.killed
     assert not out2.exists() and not [p for p in tmp_path.iterdir() if ".tmp-" in p.name]

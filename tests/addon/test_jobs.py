@@ -47,7 +47,7 @@ FAKE_WORKER = textwrap.dedent(r'''
 
 @pytest.fixture(scope="module")
 def jobs(source_package):
-    from loomlight.addon import jobs
+    from loomlight.addon.ops import jobs
 
     return jobs
 

@@ -53,36 +53,38 @@ def test_register_unregister_twice_leaves_nothing(source_package, state, is_regi
 
 
 def test_group_build_is_idempotent(tiny_bundle):
-    from loomlight.addon import bundles, nodes_heightfield
+    from loomlight.addon.data import bundle_images
+    from loomlight.addon.nodes import heightfield_cloth
     from loomlight.precompute import bundle
 
     b = bundle.open(tiny_bundle)
-    images = bundles.heightfield_images(b)
-    g1 = nodes_heightfield.build(b, images)
+    images = bundle_images.heightfield_images(b)
+    g1 = heightfield_cloth.build(b, images)
     n1 = len(g1.nodes)
     names = {n.name for n in g1.nodes}
-    g2 = nodes_heightfield.build(b, bundles.heightfield_images(b))
+    g2 = heightfield_cloth.build(b, bundle_images.heightfield_images(b))
     assert g1 == g2 and len(g2.nodes) == n1 and {n.name for n in g2.nodes} == names
-    assert [t.name for t in bpy.data.node_groups] == [nodes_heightfield.group_name(b.name)]
-    assert len(bundles.bundle_images()) == len(images), "images are loaded once"
+    assert [t.name for t in bpy.data.node_groups] == [heightfield_cloth.group_name(b.name)]
+    assert len(bundle_images.bundle_images()) == len(images), "images are loaded once"
     inputs = [s.name for s in g2.interface.items_tree if s.item_type == 'SOCKET' and s.in_out == 'INPUT']
     assert inputs[:4] == ["UV", "Tiling", "Strength", "Tint"]
 
 
 def test_failed_build_removes_the_half_built_group(tiny_bundle, monkeypatch):
-    from loomlight.addon import bundles, nodes_heightfield
+    from loomlight.addon.data import bundle_images
+    from loomlight.addon.nodes import heightfield_cloth
     from loomlight.precompute import bundle
 
     b = bundle.open(tiny_bundle)
-    images = bundles.heightfield_images(b)
-    nodes_heightfield.build(b, images)
+    images = bundle_images.heightfield_images(b)
+    heightfield_cloth.build(b, images)
 
     def broken(*args, **kwargs):
         raise RuntimeError("boom")
 
-    monkeypatch.setattr(nodes_heightfield, "_radiance", broken)
+    monkeypatch.setattr(heightfield_cloth, "_radiance", broken)
     with pytest.raises(RuntimeError):
-        nodes_heightfield.build(b, images)
+        heightfield_cloth.build(b, images)
     assert len(bpy.data.node_groups) == 0
 
 
@@ -166,7 +168,7 @@ def test_apply_needs_selection_and_bundle(tiny_bundle):
 # -- bakes ---------------------------------------------------------------------
 
 
-def test_bake_and_rebake_reload_images(tmp_path):
+def test_bake_and_rebake_reload_images(source_addon, tmp_path):
     scene = bpy.context.scene
     s = scene.loomlight
     s.preset_file = str(_cloth.write_tiny_preset(tmp_path))
@@ -178,7 +180,6 @@ def test_bake_and_rebake_reload_images(tmp_path):
     bpy.ops.mesh.primitive_plane_add()
     assert bpy.ops.loomlight.apply_material() == {'FINISHED'}
     stamps = {img.name: img["loomlight_stamp"] for img in bpy.data.images if img.get("loomlight_file")}
-    time.sleep(0.01)
     s.use_preset_settings = False
     s.bounces = 1
     s.directions = 40
@@ -191,7 +192,7 @@ def test_bake_and_rebake_reload_images(tmp_path):
     assert len(bpy.data.materials) == 1
 
 
-def test_failed_bake_leaves_nothing(tmp_path):
+def test_failed_bake_leaves_nothing(source_addon, tmp_path):
     s = bpy.context.scene.loomlight
     bad = tmp_path / "bad.toml"
     bad.write_text(_cloth.TINY_PRESET.replace("bounces = 2", "bounces = -1"))
@@ -204,7 +205,7 @@ def test_failed_bake_leaves_nothing(tmp_path):
     assert data_state() == before and s.bundle_path == ""
 
 
-def test_tile_object_source_is_reported(tmp_path):
+def test_tile_object_source_is_reported(source_addon, tmp_path):
     s = bpy.context.scene.loomlight
     s.source = 'TILE_OBJECT'
     s.output = str(tmp_path / "tile.loom")
@@ -213,16 +214,16 @@ def test_tile_object_source_is_reported(tmp_path):
     assert not (tmp_path / "tile.loom").exists()
 
 
-def test_cancelled_bake_leaves_no_bundle(tmp_path):
+def test_cancelled_bake_leaves_no_bundle(source_addon, tmp_path):
     """The worker the modal operator runs, cancelled after its first progress line."""
-    from loomlight.addon import bake_ops, jobs
+    from loomlight.addon.ops import bake, jobs
 
     s = bpy.context.scene.loomlight
     preset = tmp_path / "big.toml"
     preset.write_text(_cloth.TINY_PRESET.replace("[16, 16]", "[96, 96]").replace("directions = 48", "directions = 256"))
     s.preset_file = str(preset)
     out = tmp_path / "cancelled.loom"
-    job = bake_ops.bake_job(s, out, force=False)
+    job = bake.bake_job(s, out, force=False)
     worker = jobs.Worker(jobs.backend_argv(*job.cli_args), cwd=job.workdir, env=jobs.backend_env())
     worker.start()
     deadline = time.monotonic() + 60
@@ -240,13 +241,11 @@ def test_cancelled_bake_leaves_no_bundle(tmp_path):
 
 
 def test_cycles_renders_the_material(tiny_bundle, tmp_path):
-    from loomlight.addon import materials
+    from loomlight.addon.nodes import materials
     from loomlight.precompute import bundle
 
     plane, sun = _cloth.plane_scene(16, engine='CYCLES')
     scene = bpy.context.scene
-    scene.cycles.samples = 1
-    scene.cycles.device = 'CPU'
     b = bundle.open(tiny_bundle)
     plane.data.materials.append(materials.build_heightfield_material(b, scene, use_lod=True))
     pixels = _cloth.render_png(tmp_path / "cycles.png")
@@ -287,14 +286,14 @@ class _FakeLayout:
 
 
 def test_panel_draws_every_setting_and_the_mode(tiny_bundle):
-    from loomlight.addon import panels
+    from loomlight.addon.ui import panels
 
     bpy.ops.mesh.primitive_plane_add()
     bpy.ops.loomlight.load_bundle(filepath=str(tiny_bundle))
     bpy.ops.loomlight.apply_material()
     log = []
     panels.draw_settings(_FakeLayout(log), bpy.context)
-    for name in ("preset", "tiling", "key_light", "bundle_path", "directions", "bounces", "btf_directions",
+    for name in ("preset", "use_real_scale", "key_light", "bundle_path", "directions", "bounces", "btf_directions",
                  "loomlight.bake", "loomlight.apply_material", "loomlight.remove_material"):
         assert name in log
     assert any(text.startswith("EEVEE") for text in log), "the light mode is shown"

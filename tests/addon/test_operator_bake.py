@@ -5,8 +5,6 @@ so the preset schema, the (rows, columns) order and the bottom-up flip of
 Blender images are checked without the real (slow) bake.
 """
 
-import sys
-import tempfile
 import tomllib
 import types
 
@@ -17,17 +15,9 @@ import pytest
 
 
 @pytest.fixture
-def private_tmp(tmp_path, monkeypatch):
-    tmp = tmp_path / "tmp"
-    tmp.mkdir()
-    monkeypatch.setattr(tempfile, "tempdir", str(tmp))
-    return tmp
-
-
-@pytest.fixture
 def fake_pipeline(source_addon, monkeypatch):
-    """Replace ``loomlight.precompute.bake`` by a recorder; ``fail`` makes it raise."""
-    import loomlight.precompute as precompute
+    """Replace the backend the bake operators call (``precompute.bake``) by a recorder; ``fail`` makes it raise."""
+    from loomlight.addon.ops import bake
     from loomlight.precompute.core import errors
 
     calls = []
@@ -48,10 +38,7 @@ def fake_pipeline(source_addon, monkeypatch):
         progress(1.0, "done")
         return out
 
-    module = types.ModuleType("loomlight.precompute.bake")
-    module.bake_preset = bake_preset
-    monkeypatch.setitem(sys.modules, "loomlight.precompute.bake", module)
-    monkeypatch.setattr(precompute, "bake", module, raising=False)
+    monkeypatch.setattr(bake, "pipeline", types.SimpleNamespace(bake_preset=bake_preset))
     return state
 
 

@@ -7,8 +7,6 @@ RuntimeError carrying the message, never a traceback), write no bundle, leave
 no temporary files and not touch the file's data.
 """
 
-import tempfile
-
 import bpy
 import numpy as np
 import pytest
@@ -34,29 +32,20 @@ def test_register_unregister_twice_leaves_nothing(source_package, state, is_regi
 
 def test_register_failure_is_raised_and_rolled_back(source_package, state, monkeypatch):
     from loomlight import addon
-    from loomlight.addon import operators
+    from loomlight.addon.ops import bake_heightfield
 
     class LOOMLIGHT_OT_broken(bpy.types.Operator):
         bl_idname = "not a valid idname"
         bl_label = "Broken"
 
     before = state.snapshot("loomlight")
-    monkeypatch.setattr(operators, "classes", (*operators.classes, LOOMLIGHT_OT_broken))
-    with pytest.raises(Exception):
+    monkeypatch.setattr(bake_heightfield, "classes", (*bake_heightfield.classes, LOOMLIGHT_OT_broken))
+    with pytest.raises(RuntimeError, match="invalid bl_idname 'not a valid idname'"):
         addon.register()
     state.assert_same(before, state.snapshot("loomlight"))
 
 
 # -- operator errors -----------------------------------------------------------
-
-
-@pytest.fixture
-def private_tmp(tmp_path, monkeypatch):
-    """Temporary files of the operator go to a folder of this test, to check they are removed."""
-    tmp = tmp_path / "tmp"
-    tmp.mkdir()
-    monkeypatch.setattr(tempfile, "tempdir", str(tmp))
-    return tmp
 
 
 def height_image(name="heights", width=8, height=4):
@@ -146,4 +135,4 @@ def test_output_suffix_is_added(source_addon, tmp_path, private_tmp):
 
 def test_operator_reachable_from_image_menu(source_addon):
     funcs = bpy.types.IMAGE_MT_image.draw._draw_funcs
-    assert sum(getattr(f, "__module__", "") == "loomlight.addon.operators" for f in funcs) == 1
+    assert sum(getattr(f, "__module__", "") == "loomlight.addon.ui.menus" for f in funcs) == 1

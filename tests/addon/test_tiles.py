@@ -51,10 +51,10 @@ def test_register_unregister_twice_leaves_nothing(source_package, state, is_regi
 
 
 def test_add_menu_lists_the_operators(source_addon):
-    from loomlight.addon import tiles
+    from loomlight.addon.ops import add_tile
 
-    assert {cls.bl_idname for cls in tiles.OPERATORS} == set(TILE_OPERATORS)
-    for cls in tiles.OPERATORS:
+    assert {cls.bl_idname for cls in add_tile.OPERATORS} == set(TILE_OPERATORS)
+    for cls in add_tile.OPERATORS:
         assert cls.bl_options == {'REGISTER', 'UNDO'}
 
 
@@ -126,9 +126,9 @@ def test_objects_are_placed_at_the_cursor(source_addon):
 
 
 def heightfield_presets():
-    from loomlight.addon import tiles
+    from loomlight.addon.data import tile_presets
 
-    return sorted(tiles.presets_of_kind("heightfield"))
+    return sorted(tile_presets.presets_of_kind("heightfield"))
 
 
 def test_heightfield_presets_are_offered(source_addon):
@@ -234,7 +234,7 @@ def test_undo_removes_the_tile_and_redo_brings_it_back(source_addon):
 
 
 def test_mesh_tile_round_trip(source_addon):
-    from loomlight.addon.tile_objects import mesh_tile_from_object
+    from loomlight.addon.data.tile_objects import mesh_tile_from_object
     from loomlight.precompute import presets
 
     assert bpy.ops.loomlight.add_heightfield(preset="vgroove") == {'FINISHED'}
@@ -251,7 +251,7 @@ def test_mesh_tile_round_trip(source_addon):
 
 
 def test_mesh_tile_after_a_hand_edit(source_addon):
-    from loomlight.addon.tile_objects import mesh_tile_from_object
+    from loomlight.addon.data.tile_objects import mesh_tile_from_object
 
     assert bpy.ops.loomlight.add_heightfield(preset="CUSTOM", generator="flat", resolution=(4, 4)) == {'FINISHED'}
     _, mesh_obj, _ = tile_objects_of("heightfield")
@@ -276,7 +276,7 @@ def test_mesh_tile_after_a_hand_edit(source_addon):
 
 
 def test_mesh_tile_reads_edit_mode_changes(source_addon):
-    from loomlight.addon.tile_objects import mesh_tile_from_object
+    from loomlight.addon.data.tile_objects import mesh_tile_from_object
 
     assert bpy.ops.loomlight.add_heightfield(preset="CUSTOM", generator="flat", resolution=(4, 4)) == {'FINISHED'}
     _, mesh_obj, _ = tile_objects_of("heightfield")
@@ -294,7 +294,7 @@ def test_mesh_tile_reads_edit_mode_changes(source_addon):
 
 
 def test_mesh_tile_without_period_is_an_error(source_addon):
-    from loomlight.addon.tile_objects import mesh_tile_from_object
+    from loomlight.addon.data.tile_objects import mesh_tile_from_object
     from loomlight.precompute.core.errors import InputError
 
     bpy.ops.mesh.primitive_plane_add()
@@ -312,7 +312,7 @@ def test_mesh_tile_without_period_is_an_error(source_addon):
 
 
 def test_modifiers_are_applied_with_a_depsgraph(source_addon):
-    from loomlight.addon.tile_objects import mesh_tile_from_object
+    from loomlight.addon.data.tile_objects import mesh_tile_from_object
 
     assert bpy.ops.loomlight.add_heightfield(preset="CUSTOM", generator="flat", resolution=(4, 4)) == {'FINISHED'}
     _, mesh_obj, _ = tile_objects_of("heightfield")
@@ -343,10 +343,10 @@ def hand_made_cloth():
 
 
 def test_link_tile_with_yarn_curves(source_addon):
-    from loomlight.addon import tile_objects
+    from loomlight.addon.data import tile_materials, tile_objects
 
     cloth, mesh = hand_made_cloth()
-    mats = [tile_objects.ensure_material("hand", n, (0.5, 0.25, 0.125)) for n in cloth.material_names]
+    mats = [tile_materials.ensure_material("hand", n, (0.5, 0.25, 0.125)) for n in cloth.material_names]
     empty, mesh_obj, curve_obj = tile_objects.link_tile(
         bpy.context, name="hand", kind="weave", mesh_tile=mesh, period=cloth.period, params={"a": 1},
         materials=mats, yarns=cloth.yarns, strands=cloth.strands,
@@ -374,7 +374,7 @@ def test_link_tile_with_yarn_curves(source_addon):
 
 
 def test_link_tile_strands_without_yarns(source_addon):
-    from loomlight.addon import tile_objects
+    from loomlight.addon.data import tile_materials, tile_objects
 
     cloth, mesh = hand_made_cloth()
     _, _, curve_obj = tile_objects.link_tile(
@@ -389,14 +389,14 @@ def test_link_tile_strands_without_yarns(source_addon):
 
 
 def backend_cloth(kind, spec_values, yarn_values=None, sides=8):
-    from loomlight.precompute.geometry import knit, weave, yarn
+    from loomlight.precompute.geometry import knit, tube, weave, yarn
 
     yarn_spec = yarn.YarnSpec(**(yarn_values or {}))  # a preset without [yarn] has the defaults too
     if kind == "weave":
         cloth = weave.build_weave(weave.WeaveSpec(**spec_values), yarn_spec, name=kind)
     else:
         cloth = knit.build_knit(knit.KnitSpec(**spec_values), yarn_spec, name=kind)
-    return cloth, yarn.cloth_mesh(cloth, sides=sides)
+    return cloth, tube.cloth_mesh(cloth, sides=sides)
 
 
 CLOTH_CASES = [
@@ -451,7 +451,7 @@ def test_cloth_tile_matches_backend(source_addon, kind, props, spec_values, yarn
 
 
 def mesh_tile_from(obj):
-    from loomlight.addon.tile_objects import mesh_tile_from_object
+    from loomlight.addon.data.tile_objects import mesh_tile_from_object
 
     return mesh_tile_from_object(obj)
 
@@ -476,11 +476,10 @@ def test_invalid_cloth_parameters_report_and_create_nothing(source_addon, kind, 
 
 @pytest.mark.parametrize("kind", ["weave", "knit"])
 def test_cloth_presets_fill_parameters(source_addon, kind):
-    from loomlight.addon import tiles
+    from loomlight.addon.data import tile_presets
 
-    found = tiles.presets_of_kind(kind)
-    if not found:
-        pytest.skip(f"no bundled {kind} presets (presets.py does not read [{kind}] yet)")
+    found = tile_presets.presets_of_kind(kind)
+    assert found, f"no bundled {kind} presets found in presets/"
     for stem, preset in found.items():
         assert getattr(bpy.ops.loomlight, f"add_{kind}")(preset=stem) == {'FINISHED'}
         empty, mesh_obj, curve_obj = tile_objects_of(stem)
@@ -544,18 +543,19 @@ def test_default_is_the_demo_preset(source_addon):
 
 @pytest.mark.parametrize("kind", ["weave", "knit"])
 def test_cloth_preset_choice_in_the_redo_panel(source_addon, kind):
-    from loomlight.addon import tiles
-    from loomlight.addon.tiles import matrix_text
+    from loomlight.addon.data import tile_presets
+    from loomlight.addon.ops import add_tile
+    from loomlight.addon.ops.param_groups import matrix_text
     from loomlight.precompute import presets
 
     bundled = {p.stem for p in presets.bundled() if f"[{kind}]" in p.read_text()}
-    assert bundled and set(tiles.presets_of_kind(kind)) == bundled
-    items = [i[0] for i in tiles._preset_items(kind)]
+    assert bundled and set(tile_presets.presets_of_kind(kind)) == bundled
+    items = [i[0] for i in add_tile.preset_items(kind)]
     assert set(items) == bundled | {"CUSTOM"}
     props = bpy.context.window_manager.operator_properties_last(f"loomlight.add_{kind}")
     for stem in sorted(bundled):
         props.preset = stem
-        preset = tiles.presets_of_kind(kind)[stem]
+        preset = tile_presets.presets_of_kind(kind)[stem]
         spec = getattr(preset, kind)
         if kind == "weave":
             assert props.pattern == matrix_text(spec.pattern)
@@ -593,9 +593,9 @@ class RecordingLayout:
     ("loomlight.add_heightfield", {"preset", "generator", "resolution", "extent", "periodic", "weave_pattern"}),
 ])
 def test_redo_panel_draws_existing_properties(source_addon, idname, expected):
-    from loomlight.addon import tiles
+    from loomlight.addon.ops import add_tile
 
-    cls = next(c for c in tiles.OPERATORS if c.bl_idname == idname)
+    cls = next(c for c in add_tile.OPERATORS if c.bl_idname == idname)
     props = bpy.context.window_manager.operator_properties_last(idname)
     drawn = []
     fake = type("Fake", (), {})()
@@ -604,7 +604,7 @@ def test_redo_panel_draws_existing_properties(source_addon, idname, expected):
         if name != "rna_type":
             setattr(fake, name, getattr(props, name))
     fake.bl_rna = props.bl_rna
-    tiles.AddTileMixin.draw(fake, bpy.context)
+    add_tile.AddTileMixin.draw(fake, bpy.context)
     assert expected <= set(drawn)
     if idname == "loomlight.add_heightfield":
         assert not any(name.startswith("corduroy_") for name in drawn)  # only the chosen generator's

@@ -8,6 +8,7 @@ add-on sees what it sees inside Blender.
 """
 
 import os
+import shutil
 import sys
 import tempfile
 from pathlib import Path
@@ -30,3 +31,26 @@ import pytest  # noqa: E402
 @pytest.fixture(scope="session")
 def user_resources() -> Path:
     return _RESOURCES
+
+
+_exit_status = [0]
+
+
+def pytest_sessionfinish(session, exitstatus):
+    _exit_status[0] = int(exitstatus)
+    shutil.rmtree(_RESOURCES, ignore_errors=True)
+
+
+@pytest.hookimpl(trylast=True)
+def pytest_unconfigure(config):
+    """End the process here, before the ``bpy`` module is finalized.
+
+    Finalizing PyPI bpy 4.5 runs Blender's exit sequence, which can leave its
+    file-closing thread waiting and then block forever in a static destructor
+    (``GlobalState::~GlobalState`` waiting on that thread's condition
+    variable; seen on Linux, depending on what was imported). Everything is
+    reported by now, so the exit status is all that is left to give.
+    """
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(_exit_status[0])

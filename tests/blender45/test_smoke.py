@@ -5,7 +5,6 @@ up in the key-light mode; the render must show the lit cloth (not black, not
 the pink of a failed shader).
 """
 
-import math
 import subprocess
 import sys
 import time
@@ -16,6 +15,8 @@ import bpy  # noqa: I001 - bpy first: it puts addon_utils on sys.path
 import addon_utils
 import numpy as np
 import pytest
+
+from tests.addon import _cloth
 
 REPO = Path(__file__).resolve().parents[2]
 MANIFEST = tomllib.loads((REPO / "blender_manifest.toml").read_text(encoding="utf-8"))
@@ -68,16 +69,7 @@ def _scene(size=32):
     for x in (-1.0, 1.0):
         bpy.ops.mesh.primitive_plane_add(size=2, location=(x, 0.0, 0.0))
         planes.append(bpy.context.object)
-    cam = bpy.data.objects.new("camera", bpy.data.cameras.new("camera"))
-    scene.collection.objects.link(cam)
-    cam.data.type = 'ORTHO'
-    cam.data.ortho_scale = 4.0
-    cam.location = (0.0, 0.0, 5.0)
-    scene.camera = cam
-    sun = bpy.data.objects.new("sun", bpy.data.lights.new("sun", 'SUN'))
-    scene.collection.objects.link(sun)
-    sun.data.energy = 3.0
-    sun.rotation_euler = (math.radians(40.0), 0.0, math.radians(30.0))
+    sun = _cloth.camera_and_sun(4.0, 3.0, (40.0, 0.0, 30.0))
     bpy.context.view_layer.update()
     return scene, planes, sun
 

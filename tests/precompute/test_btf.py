@@ -7,22 +7,7 @@ from precompute.measure import btf as btfmod
 from precompute import bundle, directions, bake as pipeline, presets
 from precompute.measure import meshgonio
 from precompute.core.errors import BundleError, InputError
-
-
-
-def _tiles():
-    """The test tiles of test_meshgonio.py (pytest's importlib mode does not import siblings)."""
-    import importlib.util
-    from pathlib import Path
-
-    spec = importlib.util.spec_from_file_location("_mesh_tiles", Path(__file__).with_name("test_meshgonio.py"))
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
-
-
-_t = _tiles()
-GREY, bars, sheet = _t.GREY, _t.bars, _t.sheet
+from tests.precompute.tiles import GREY, bars, sheet
 
 SHINY = [((0.6, 0.5, 0.4), 0.2, 12.0, "phong")]
 

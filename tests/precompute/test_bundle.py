@@ -187,7 +187,8 @@ def test_writer_commit_moves_the_bundle_into_place(tmp_path):
     out = tmp_path / "x.loom"
     with BundleWriter(out) as w:
         w.image("a.exr", np.ones((4, 6, 3), np.float32), channels=["R", "G", "B"])
-        path = w.commit({"name": "x", "tile": {"resolution": [4, 6]}, "products": {}})
+        path = w.commit({"name": "x", "tile": {"resolution": [4, 6], "extent": [1.0, 1.0], "periodic": True},
+                         "products": {}})
     assert path == out.absolute()
     assert sorted(p.name for p in tmp_path.iterdir()) == ["x.loom"]
     b = bundlemod.open(out)
@@ -269,7 +270,8 @@ def test_check_output_refusals(tmp_path):
     other = tmp_path / "photos.loom"
     other.mkdir()
     (other / "holiday.jpg").write_bytes(b"precious")
-    with pytest.raises(BundleExistsError):
+    # The first message already says that --force will not replace it either.
+    with pytest.raises(InputError, match="not a Loomlight bundle; not replacing it, even with --force"):
         check_output(other)
     with pytest.raises(InputError, match="not a Loomlight bundle"):
         check_output(other, force=True)
@@ -363,7 +365,83 @@ def test_a_truncated_exr_is_a_bundle_error(copy_of, cut):
 
 def test_an_atlas_of_the_wrong_size_is_a_bundle_error(copy_of):
     write_image(str(copy_of / "visibility.exr"), np.zeros((12, 20, 4), np.float32), dtype="float")
+    # The file no longer matches the files table …
+    one_line_bundle_error(lambda: bundlemod.open(copy_of).visibility, "entry 'files.visibility.exr.shape'")
+    mf = copy_of / "bundle.json"
+    doc = json.loads(mf.read_text())
+    doc["files"]["visibility.exr"]["shape"] = [12, 20, 4]
+    mf.write_text(json.dumps(doc))
+    # … and with the table edited to match, it is still not an atlas of 24 tiles.
     one_line_bundle_error(lambda: bundlemod.open(copy_of).visibility, "does not hold 24 tiles")
+
+
+@pytest.mark.parametrize("directions", [
+    {"method": "fibonacci", "domain": "sphere", "count": "many"},  # not a count
+    {"method": "fibonacci", "domain": "cube", "count": 24},  # no such domain
+    {"method": "hammersley", "domain": "sphere"},  # no count
+    {"method": "custom", "domain": "sphere", "vectors": [[0, 0, 1], [0, 0, 1], [0, 0, 1]]},  # no set
+])
+def test_a_bad_directions_entry_is_a_bundle_error(copy_of, directions):
+    mf = copy_of / "bundle.json"
+    good = json.loads(mf.read_text())
+    vectors = good["directions"]["vectors"]
+    mf.write_text(json.dumps(dict(good, directions={"vectors": vectors, **directions})))
+    # Wrong types are found when the bundle is opened, a set that cannot be made when it is used.
+    one_line_bundle_error(lambda: bundlemod.open(copy_of).direction_set, str(copy_of), "'directions")
+
+
+def test_a_custom_direction_set_is_made_from_the_stored_vectors(copy_of):
+    mf = copy_of / "bundle.json"
+    good = json.loads(mf.read_text())
+    mf.write_text(json.dumps(dict(good, directions={**good["directions"], "method": "custom"})))
+    dset = bundlemod.open(copy_of).direction_set
+    assert dset.method == "custom"
+    np.testing.assert_allclose(dset.vectors, np.asarray(good["directions"]["vectors"]), rtol=0, atol=1e-15)
+
+
+# ------------------------------------------------------------------ codecs
+def test_every_product_is_read_by_the_codec_of_its_name(baked):
+    from precompute.bundle import products
+
+    b = bundlemod.open(baked[1])
+    assert set(b.products) <= set(products.CODECS)
+    for name, entry in b.products.items():
+        codec = products.codec(name)
+        assert codec.NAME == name
+        assert b.product(name) is b.product(name)  # decoded once
+        again = codec.read(b, entry)
+        assert type(again) is type(b.product(name))
+    assert b.visibility is b.product("visibility") and b.ellipses is b.product("shadow_ellipses")
+    one_line_bundle_error(lambda: products.codec("svbrdf"), "no codec for bundle product 'svbrdf'")
+    one_line_bundle_error(lambda: b.product("btf"), "bundle has no 'btf' product")
+
+
+def test_the_writer_writes_a_product_by_name(baked, tmp_path):
+    b = bundlemod.open(baked[1])
+    with BundleWriter(tmp_path / "again.loom") as w:
+        products = {"brdf": w.product("brdf", b.brdf, shadowing="interpolated"),
+                    "illumination": w.product("illumination", [(m["light"], _Maps(m)) for m in b.illumination],
+                                              view=(0, 0, 2), bounces=1, environment=(0, 0, 0))}
+        path = w.commit({"tile": b.tile, "directions": b.manifest["directions"], "products": products})
+    c = bundlemod.open(path)
+    assert c.products["brdf"]["shadowing"] == "interpolated" and c.products["illumination"]["view"] == [0, 0, 1]
+    np.testing.assert_array_equal(c.brdf.values, b.brdf.values)
+    for got, want in zip(c.illumination, b.illumination):
+        np.testing.assert_array_equal(got["total"], want["total"])
+        np.testing.assert_array_equal(got["light"], want["light"])
+
+
+class _Maps:
+    """The ``direct`` and ``total`` maps of a read illumination entry, as a transport result has them."""
+
+    def __init__(self, m):
+        self.direct, self.total = m["direct"], m["total"]
+
+
+def test_read_file_is_a_bundle_error_for_a_missing_file(copy_of):
+    b = bundlemod.open(copy_of)
+    assert b.read_file("height.exr").shape == (12, 20, 1)
+    one_line_bundle_error(lambda: b.read_file("nothing.exr"), str(copy_of), "missing file nothing.exr")
 
 
 # ------------------------------------------------------------------ images

@@ -21,9 +21,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from precompute.geometry.tile import MeshTile
 from precompute.core.images import write_image
 from precompute.tilefiles import write_ply
+from tests.precompute.tiles import sheet, weave_preset_text
 
 REPO = Path(__file__).resolve().parents[2]
 GOLDEN = Path(__file__).with_name("golden") / "bundle_layouts.json"
@@ -54,35 +54,7 @@ directions = 16
 bounces = 1
 """
 
-MESH_PRESET = """\
-schema = 1
-name = "golden-weave"
-
-[weave]
-pattern = "plain"
-warp_spacing = 0.5
-weft_spacing = 0.5
-warp_radius = 0.12
-weft_radius = 0.12
-warp_materials = [0]
-weft_materials = [0]
-
-[mesh]
-sides = 5
-
-[[materials]]
-name = "cotton"
-albedo = [0.7, 0.6, 0.5]
-
-[bake]
-directions = 16
-bounces = 1
-brdf_lights = 3
-brdf_views = 3
-btf_views = 2
-btf_lights = 2
-btf_resolution = 8
-"""
+MESH_PRESET = weave_preset_text("golden-weave", directions=16)
 
 
 def _cli(*args):
@@ -94,16 +66,7 @@ def _cli(*args):
 
 
 def _sheet(n=4):
-    x = np.linspace(0.0, 1.0, n + 1)
-    xx, yy = np.meshgrid(x, x)
-    zz = 0.1 * np.sin(2 * np.pi * xx) * np.sin(2 * np.pi * yy)
-    v = np.stack([xx, yy, zz], -1).reshape(-1, 3)
-    f = []
-    for i in range(n):
-        for j in range(n):
-            a = i * (n + 1) + j
-            f += [(a, a + 1, a + n + 2), (a, a + n + 2, a + n + 1)]
-    return MeshTile(vertices=v, faces=f, period=(1.0, 1.0), name="sheet")
+    return sheet(n, amplitude=0.1)
 
 
 def key_paths(value, prefix="") -> list:

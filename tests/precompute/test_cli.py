@@ -12,11 +12,9 @@ from __future__ import annotations
 
 import json
 import os
-import signal
 import subprocess
 import sys
 import textwrap
-import time
 from pathlib import Path
 
 import numpy as np
@@ -26,6 +24,7 @@ import pytest
 from precompute import bundle as bundlemod
 from precompute import bake as pipeline
 from precompute.core.errors import format_bytes
+from tests.precompute.progress_lines import cancel_once_working
 
 REPO = Path(__file__).resolve().parents[2]
 TIMEOUT = 120
@@ -402,6 +401,7 @@ def test_output_path_errors(tmp_path, exr):
     assert not (tmp_path / "no").exists()
 
 
+@pytest.mark.slow
 def test_existing_output_is_not_replaced_without_force(baked, tmp_path, exr):
     preset, _, _, _ = baked
     out = tmp_path / "tiny.loom"
@@ -451,23 +451,8 @@ def test_argument_errors_are_one_line(args, expect):
 def test_sigterm_cancels_and_writes_nothing(tmp_path):
     preset = write_preset(tmp_path, preset_text(resolution=(96, 96), directions=256, bounces=2))
     out = tmp_path / "big.loom"
-    env = dict(os.environ)
-    env.pop("LOOMLIGHT_MAX_MEMORY", None)
-    proc = subprocess.Popen([sys.executable, "-m", "precompute", "bake", str(preset), "--out", str(out),
-                             "--progress-format", "json"],
-                            cwd=REPO, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    try:
-        first = proc.stderr.readline()
-        assert json.loads(first)["fraction"] == 0.0, first
-        time.sleep(0.3)  # into the work (tracing), not just past the first line
-        assert proc.poll() is None, "the bake finished before it could be cancelled"
-        proc.send_signal(signal.SIGTERM)
-        stdout, stderr = proc.communicate(timeout=60)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.communicate()
-    assert proc.returncode == 130, (proc.returncode, stderr)
+    status, stdout, stderr = cancel_once_working(["bake", preset, "--out", out], REPO)
+    assert status == 130, (status, stderr)
     assert "Traceback" not in stderr
     assert stderr.splitlines()[-1] == "cancelled; nothing written"
     for line in stderr.splitlines()[:-1]:
@@ -477,27 +462,14 @@ def test_sigterm_cancels_and_writes_nothing(tmp_path):
     assert leftovers(out) == []
 
 
+@pytest.mark.slow
 def test_a_closed_pipe_is_not_an_error(tmp_path):
     """`inspect --json | head -1` must not end in a BrokenPipeError traceback."""
-    import subprocess
-    import sys
-
-    from precompute import directions  # noqa: F401  (the repo root is on sys.path)
-
     bundle = tmp_path / "p.loom"
-    src = tmp_path / "p.toml"
-    src.write_text(
-        'schema = 1\nname = "p"\n[heightfield]\ngenerator = "sine"\nresolution = [8, 8]\n'
-        'extent = [1.0, 1.0]\n[heightfield.sine]\namplitude = 0.1\n'
-        '[[materials]]\nname = "m"\nalbedo = [0.5, 0.5, 0.5]\n'
-        '[bake]\ndirections = 16\nbounces = 1\nbrdf_lights = 2\nbrdf_views = 2\n'
-    )
-    root = __import__("pathlib").Path(__file__).resolve().parents[2]
-    run = subprocess.run([sys.executable, "-m", "precompute", "bake", str(src), "--out", str(bundle), "--quiet"],
-                         cwd=root, capture_output=True, text=True)
+    run = run_cli("bake", write_preset(tmp_path, preset_text(resolution=(8, 8))), "--out", bundle, "--quiet")
     assert run.returncode == 0, run.stderr
     # The reader exits at once, long before Python starts writing.
     cmd = f'"{sys.executable}" -m precompute inspect "{bundle}" --json | true'
-    piped = subprocess.run(cmd, shell=True, cwd=root, capture_output=True, text=True)
+    piped = subprocess.run(cmd, shell=True, cwd=REPO, capture_output=True, text=True)
     assert "Traceback" not in piped.stderr
     assert piped.stderr == ""

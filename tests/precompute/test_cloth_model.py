@@ -1,10 +1,12 @@
-"""The CPU twin of the garment node groups (precompute/shading/cloth_model.py) and the scatter regions."""
+"""The CPU twins of the garment node groups (precompute/shading/) and the scatter regions."""
 
 import numpy as np
 import pytest
 
-from precompute.shading import cloth_model
+from precompute.directions.regions import region_weights
+from precompute import shading
 from precompute.transport import scatter_regions
+from precompute.core.errors import InputError
 from precompute.core.microbrdf import uniform, evaluate
 
 
@@ -17,7 +19,7 @@ def flat_model(size=4, albedo=0.5, ks=0.0):
     full1 = np.zeros((h, w, 3), np.float32)
     full1[..., 0] = 1.0
     full1[..., 2] = 2.0
-    return cloth_model.HeightfieldCloth(
+    return shading.HeightfieldCloth(
         normals=normals, albedo=np.full((h, w, 3), albedo, np.float32), specular=np.full((h, w), ks, np.float32),
         exponent=np.full((h, w), 20.0, np.float32), blinn=np.zeros((h, w), np.float32),
         ellipse0=full0, ellipse1=full1)
@@ -26,7 +28,7 @@ def flat_model(size=4, albedo=0.5, ks=0.0):
 def test_flat_lambert_tile_is_a_lambert_surface():
     m = flat_model()
     light = np.array([0.3, 0.2, 0.9])
-    out = m.shade(cloth_model.pixel_uvs(4, 4), light, (0, 0, 1), (2.0, 2.0, 2.0))
+    out = m.shade(shading.pixel_uvs(4, 4), light, (0, 0, 1), (2.0, 2.0, 2.0))
     cos = light[2] / np.linalg.norm(light)
     assert np.allclose(out, 0.5 / np.pi * cos * 2.0)
 
@@ -43,25 +45,25 @@ def test_lobe_matches_the_micro_brdf():
 def test_ellipse_shadow_blocks_light_outside_and_below():
     e0 = np.array([0.0, 0.0, 0.5])
     e1 = np.array([1.0, 0.0, 0.5])
-    assert cloth_model.ellipse_shadow(e0, e1, np.array([0.0, 0.0, 1.0])) == 1.0
-    assert cloth_model.ellipse_shadow(e0, e1, np.array([0.8, 0.0, 0.6])) == 0.0
-    assert cloth_model.ellipse_shadow(e0, e1, np.array([0.0, 0.0, -1.0])) == 0.0
+    assert shading.ellipse_shadow(e0, e1, np.array([0.0, 0.0, 1.0])) == 1.0
+    assert shading.ellipse_shadow(e0, e1, np.array([0.8, 0.0, 0.6])) == 0.0
+    assert shading.ellipse_shadow(e0, e1, np.array([0.0, 0.0, -1.0])) == 0.0
 
 
 def test_region_weights_are_normalized_and_peak_at_centres():
     c = scatter_regions.centres(9)
     assert c.shape == (9, 3) and np.allclose(np.linalg.norm(c, axis=1), 1) and (c[:, 2] > 0).all()
-    w = scatter_regions.weights(c, c, 8.0)
+    w = region_weights(c, c, 8.0)
     assert np.allclose(w.sum(axis=1), 1) and (np.argmax(w, axis=1) == np.arange(9)).all()
 
 
 def test_sampling_wraps_and_interpolates():
     img = np.arange(16, dtype=np.float64).reshape(4, 4, 1)
     t = np.array([[0.125, 0.125], [1.125, 0.125], [0.25, 0.125]])
-    assert cloth_model.sample(img, t, "closest")[:, 0].tolist() == [0, 0, 1]
-    assert cloth_model.sample(img, t, "linear")[:, 0].tolist() == [0, 0, 0.5]
-    with pytest.raises(Exception):
-        cloth_model.sample(img, t, "cubic")
+    assert shading.sample(img, t, "closest")[:, 0].tolist() == [0, 0, 1]
+    assert shading.sample(img, t, "linear")[:, 0].tolist() == [0, 0, 0.5]
+    with pytest.raises(InputError, match="interpolation must be one of .*got 'cubic'"):
+        shading.sample(img, t, "cubic")
 
 
 def test_exact_brdf_level_of_a_constant_brdf_is_constant():
@@ -70,7 +72,7 @@ def test_exact_brdf_level_of_a_constant_brdf_is_constant():
         views = lights
         values = np.full((3, 3, 3), 0.2)
 
-    far = cloth_model.BTFCloth.from_brdf(Table, 3, exact=True)
+    far = shading.BTFCloth.from_brdf(Table, 3, exact=True)
     assert far.resolution == 1 and np.allclose(far.tiles[:, :-1, ..., :3], 0.2, atol=1e-6)
     out = far.shade(np.array([0.5, 0.5]), (0, 0.6, 0.8), (0.3, 0, 0.95), (1, 1, 1))
     assert np.allclose(out, 0.2 * 0.8, rtol=1e-5)
@@ -94,29 +96,30 @@ def bumped_model(size=4, tilt_deg=30.0):
     normals[...] = (np.sin(t), 0.0, np.cos(t))
     c = scatter_regions.centres(9)
     maps = np.random.default_rng(1).uniform(0.02, 0.1, (len(c), size, size, 3)).astype(np.float32)
-    return cloth_model.HeightfieldCloth(
+    return shading.HeightfieldCloth(
         normals=normals, albedo=m.albedo, specular=m.specular, exponent=m.exponent, blinn=m.blinn,
         ellipse0=m.ellipse0, ellipse1=m.ellipse1, centres=c, exponent_regions=8.0, scatter=maps)
 
 
 def test_a_light_below_the_horizon_gives_no_light():
     m = bumped_model()
-    uv = cloth_model.pixel_uvs(4, 4)
+    uv = shading.pixel_uvs(4, 4)
     for elevation in (-0.01, -1.0, -10.0, -30.0, -59.0, -90.0):
         l = elevated(elevation)
         # The region weights alone do not vanish down to 60° below the horizon (the ring centres) ...
         if elevation > -45.0:
-            assert scatter_regions.weights(l, m.centres, 8.0).sum() > 0.99
+            assert region_weights(l, m.centres, 8.0).sum() > 0.99
         # ... the maps' factors do, and so does everything lit by the light (the bump normal faces it).
         assert np.all(scatter_regions.map_weights(l, m.centres, 8.0) == 0)
         out = m.shade(uv, l, (0.3, 0.0, 0.95), (3.0, 3.0, 3.0), ambient=(0.0, 0.0, 0.0))
         assert np.all(out == 0), elevation
-        assert np.all(m.indirect(cloth_model.tile_coordinates(uv), l) == 0)
+        assert np.all(m.indirect(shading.tile_coordinates(uv), l) == 0)
     # Ambient light is not the light's: it stays.
     out = m.shade(uv, elevated(-20.0), (0, 0, 1), (3.0, 3.0, 3.0), ambient=(0.1, 0.1, 0.1))
     assert np.allclose(out, 0.1 * 0.6)
 
 
+@pytest.mark.slow
 def test_the_horizon_transition_is_continuous():
     m = bumped_model()
     uv = np.array([[0.1, 0.1]])
@@ -126,7 +129,7 @@ def test_the_horizon_transition_is_continuous():
         jumps = np.abs(np.diff(vals, axis=0)).max(axis=1)
         d_lz = np.abs(np.diff(np.sin(np.radians(el))))
         # Lipschitz in l_z: f ≤ (albedo/π + ks·lobe) ~ 0.3, horizon slope 2/HORIZON_WIDTH, indirect slope ~0.2/c_z.
-        bound = (0.3 * 2.0 / cloth_model.HORIZON_WIDTH + 1.0) * d_lz
+        bound = (0.3 * 2.0 / shading.HORIZON_WIDTH + 1.0) * d_lz
         assert np.all(jumps <= bound), f"jump {jumps.max():.2e} at step {step}°"
         assert vals[el < 0].max() == 0 and vals[el > 15].min() > 0.05
 
@@ -143,7 +146,7 @@ def test_direct_light_just_above_the_horizon_tends_to_zero_as_the_cosine():
     assert np.all(ratio[-1] > 0) and np.allclose(ratio[-1], ratio[-2], rtol=2e-2)
     assert np.allclose(ratio[-2], ratio[-3], rtol=0.15)
     # The indirect term follows the light's irradiance on the macro surface: exactly ∝ l_z at a fixed azimuth.
-    t = cloth_model.tile_coordinates(uv)
+    t = shading.tile_coordinates(uv)
     i3, i4 = (m.indirect(t, np.array([np.sqrt(1 - z * z), 0.0, z])) for z in (1e-3, 1e-4))
     assert np.allclose(i3 / 1e-3, i4 / 1e-4, rtol=1e-3) and i4.max() > 0
     # Above the horizon ramp, a flat tile is still exactly Lambertian (the factor changes nothing there).
@@ -167,14 +170,14 @@ def weave_bundle(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def weave_tile(weave_bundle):
-    return cloth_model.HeightfieldCloth.from_bundle(weave_bundle)
+    return shading.HeightfieldCloth.from_bundle(weave_bundle)
 
 
 def test_baked_tile_follows_the_cosine_down_to_the_horizon(weave_tile):
     """Physics: the flux onto the lit micro surface is l_z per unit macro area, so the tile-averaged direct term
     falls with l_z. Without the horizon factor the ellipses left half the texels lit at l_z → 0 (35× at 0.1°)."""
     m = weave_tile
-    uv = cloth_model.pixel_uvs(*m.shape[::-1])
+    uv = shading.pixel_uvs(*m.shape[::-1])
     for azimuth in (0.0, 30.0, 90.0):
         ref = m.shade(uv, elevated(30.0, azimuth), (0, 0, 1), indirect=False).mean() / np.sin(np.radians(30.0))
         for elevation in (10.0, 5.0, 2.0, 0.5, 0.05):
@@ -190,8 +193,8 @@ def test_indirect_light_scales_with_the_macro_irradiance():
     I_k = c_k,z·J, and the interpolation gives back exactly l_z·J for every light above the horizon."""
     m = bumped_model()
     j = m.scatter[0]
-    model = cloth_model.HeightfieldCloth(**{**m.__dict__, "scatter": (m.centres[:, 2, None, None, None] * j)})
-    t = cloth_model.tile_coordinates(cloth_model.pixel_uvs(4, 4))
+    model = shading.HeightfieldCloth(**{**m.__dict__, "scatter": (m.centres[:, 2, None, None, None] * j)})
+    t = shading.tile_coordinates(shading.pixel_uvs(4, 4))
     for l in (elevated(90.0), elevated(45.0, 10.0), elevated(12.0, 200.0), elevated(0.5, 77.0)):
         assert np.allclose(model.indirect(t, l), l[2] * j, rtol=1e-5)
 
@@ -212,8 +215,8 @@ def test_heightfield_brdf_level_is_the_brdf_table(weave_bundle):
     """At every stored light × view pair the far level gives back the bundle's table, azimuths included."""
     table = weave_bundle.brdf
     assert np.all(np.asarray(table.transparency) == 0)
-    far = cloth_model.BTFCloth.from_brdf(table, exact=True)
-    assert far.resolution == 1 and far.grid_lights == 2 * cloth_model.btf_grid_size(len(table.lights), 1) - 1
+    far = shading.BTFCloth.from_brdf(table, exact=True)
+    assert far.resolution == 1 and far.grid_lights == 2 * shading.btf_grid_size(len(table.lights), 1) - 1
     for i, l in enumerate(table.lights):
         for j, v in enumerate(table.views):
             fa = far.lookup(np.array([0.37, 0.61]), l, v)
@@ -227,10 +230,11 @@ def test_heightfield_brdf_level_is_the_brdf_table(weave_bundle):
     assert back > 1.1 * forward, (back, forward)
 
 
+@pytest.mark.slow
 def test_heightfield_brdf_level_interpolates_smoothly(weave_bundle):
     """Between the stored directions: continuous (Lipschitz along arcs), non-negative, no wild overshoot."""
     table = weave_bundle.brdf
-    far = cloth_model.BTFCloth.from_brdf(table, exact=True)
+    far = shading.BTFCloth.from_brdf(table, exact=True)
     uv = np.array([0.5, 0.5])
     top = float(table.values.max())
     for view in (elevated(90.0), elevated(50.0, 40.0), elevated(20.0, 200.0)):
@@ -246,8 +250,8 @@ def test_heightfield_brdf_level_interpolates_smoothly(weave_bundle):
 
 
 def test_heightfield_near_level_averages_to_the_brdf_level(weave_bundle, weave_tile):
-    near, far = weave_tile, cloth_model.BTFCloth.from_brdf(weave_bundle.brdf, exact=True)
-    uv = cloth_model.pixel_uvs(*near.shape[::-1])
+    near, far = weave_tile, shading.BTFCloth.from_brdf(weave_bundle.brdf, exact=True)
+    uv = shading.pixel_uvs(*near.shape[::-1])
     worst = {k: 0.0 for k in HF_LOD_TOLERANCE}
     errors = []
     for tl in (0.0, 30.0, 45.0, 60.0):
@@ -288,15 +292,16 @@ def cotton_tile(tmp_path_factory):
     (folder / "cotton.toml").write_text(text)
     b = bundle.open(pipeline.bake_preset(folder / "cotton.toml", folder / "cotton.loom"))
     assert {"brdf", "btf"} <= set(b.products)
-    near = cloth_model.BTFCloth.from_bundle(b, 4)
-    far = cloth_model.BTFCloth.from_brdf(b.brdf, near.grid_lights, near.grid_views)
+    near = shading.BTFCloth.from_bundle(b, 4)
+    far = shading.BTFCloth.from_brdf(b.brdf, near.grid_lights, near.grid_views)
     return b, near, far
 
 
+@pytest.mark.slow
 def test_brdf_level_is_the_tile_average_of_the_btf(cotton_tile):
     b, near, far = cotton_tile
     assert far.resolution == 1 and far.tiles.shape[:2] == near.tiles.shape[:2]
-    uv = cloth_model.pixel_uvs(near.resolution, near.resolution)
+    uv = shading.pixel_uvs(near.resolution, near.resolution)
     worst = {k: 0.0 for k in LOD_TOLERANCE}
     for tl in (0.0, 25.0, 45.0, 60.0, 75.0):
         for tv in (0.0, 25.0, 45.0, 60.0, 75.0):
@@ -317,7 +322,7 @@ def test_brdf_level_is_the_tile_average_of_the_btf(cotton_tile):
 def test_brdf_level_keeps_the_holes_and_the_ambient(cotton_tile):
     """Composited over a background with ambient light: the far pixel is the near pixels' average."""
     b, near, far = cotton_tile
-    uv = cloth_model.pixel_uvs(near.resolution, near.resolution)
+    uv = shading.pixel_uvs(near.resolution, near.resolution)
     trans = np.asarray(b.brdf.transparency)
     assert trans.max() > 0.1, "the open weave has holes"
     for v in (elevated(90.0), elevated(50.0, 30.0), elevated(20.0, 250.0)):  # coverage: the near level's average

@@ -7,15 +7,12 @@ from precompute.visibility.shadows import curvature, ellipses as shadows
 from precompute import directions, visibility
 from precompute.core import microbrdf
 from precompute.transport import Transport, heightfield_lookup
+from tests.precompute.tiles import bumpy
 
 
 @pytest.fixture(scope="module")
 def vis():
-    n = 48
-    x = (np.arange(n) + 0.5) / n
-    xx, yy = np.meshgrid(x, x)
-    h = 0.12 * np.sin(2 * np.pi * xx) * np.sin(2 * np.pi * yy)
-    return visibility.heightfield(h, (1.0, 1.0), directions.sphere(128))
+    return visibility.heightfield(bumpy(48, 0.12), (1.0, 1.0), directions.sphere(128))
 
 
 def test_zero_curvature_changes_nothing(vis):
@@ -82,7 +79,7 @@ def test_five_ellipse_model_predicts_refits(vis):
     lights = directions.hemisphere(48, "hammersley").vectors
     for kappa in ((0.05, 0.0), (0.0, -0.05), (0.04, 0.04)):
         refit = shadows.ShadowEllipses.from_array(
-            curvature._ellipse_params(vis, kappa, up, lit).reshape(vis.shape + (6,)))
+            curvature.bent_ellipse_params(vis, kappa, up, lit).reshape(vis.shape + (6,)))
         lin = model.at(kappa)
         agree = np.mean([(lin.test(l) == refit.test(l)).mean() for l in lights])
         assert agree > 0.95, (kappa, agree)

@@ -17,6 +17,7 @@ import numpy as np
 import pytest
 
 from precompute import directions
+from precompute.directions import lookup
 from precompute.core.errors import InputError
 
 SETS = [(d, m) for d in ("sphere", "hemisphere") for m in ("fibonacci", "hammersley")]
@@ -379,8 +380,8 @@ def test_lookup_brute_force_fallback_agrees():
     empty = dataclasses.replace(grid, start=np.zeros_like(grid.start))  # no candidates: all fall back
     found = []
     for g in (grid, empty):
-        tri = directions._locate(g, q)
-        w = directions._weights(g, tri, q)
+        tri = lookup.locate(g, q)
+        w = lookup.barycentric_weights(g, tri, q)
         assert w.min() >= 0.0
         np.testing.assert_allclose(unit(np.einsum("qk,qkj->qj", w, ds.vectors[ds.faces[tri]])), q, atol=1e-13)
         found.append(dense(ds, ds.faces[tri], w))

@@ -7,6 +7,7 @@ from precompute import directions, visibility
 from precompute.measure import gonio
 from precompute.core import microbrdf
 from precompute.core.errors import InputError
+from tests.precompute.tiles import bumpy
 
 
 def test_flat_lambertian_plane_is_albedo_over_pi_everywhere():
@@ -24,11 +25,7 @@ def test_flat_lambertian_plane_is_albedo_over_pi_everywhere():
 
 @pytest.fixture(scope="module")
 def bumpy_vis():
-    n = 32
-    x = (np.arange(n) + 0.5) / n
-    xx, yy = np.meshgrid(x, x)
-    h = 0.12 * np.sin(2 * np.pi * xx) * np.sin(4 * np.pi * yy)
-    return visibility.heightfield(h, (1, 1), directions.sphere(256))
+    return visibility.heightfield(bumpy(32, 0.12, periods=(1, 2)), (1, 1), directions.sphere(256))
 
 
 def test_reciprocity(bumpy_vis):
@@ -44,6 +41,7 @@ def test_reciprocity(bumpy_vis):
     assert rel < 0.1
 
 
+@pytest.mark.slow
 def test_energy_is_conserved(bumpy_vis):
     """Albedo 1: the hemispherical reflectance ∫ f cos θ_v dω_v never exceeds 1."""
     b = microbrdf.uniform(bumpy_vis.shape, albedo=(1.0, 1.0, 1.0))

@@ -3,12 +3,11 @@
 from __future__ import annotations
 
 import numpy as np
+import OpenImageIO as OIIO
 import pytest
 
 from precompute.core.errors import InputError, LoomlightError
-from precompute.geometry import heightfields as hf
-
-OIIO = pytest.importorskip("OpenImageIO")
+from precompute.geometry import heightfields as hf, patterns
 
 # Every procedural generator with parameters that exercise it (non-square
 # extents and resolutions catch x/y mix-ups).
@@ -159,15 +158,15 @@ def test_flat():
 
 
 def test_plain_and_basket():
-    np.testing.assert_array_equal(hf.plain(), [[1, 0], [0, 1]])
-    np.testing.assert_array_equal(hf.basket(1), hf.plain())
-    b = hf.basket(2)
+    np.testing.assert_array_equal(patterns.plain(), [[1, 0], [0, 1]])
+    np.testing.assert_array_equal(patterns.basket(1), patterns.plain())
+    b = patterns.basket(2)
     np.testing.assert_array_equal(b, [[1, 1, 0, 0], [1, 1, 0, 0], [0, 0, 1, 1], [0, 0, 1, 1]])
     assert b.dtype == np.int8
 
 
 def test_twill_2_2_has_the_diagonal_shift():
-    t = hf.twill(2, 2)
+    t = patterns.twill(2, 2)
     np.testing.assert_array_equal(t[0], [1, 1, 0, 0])
     for r in range(4):
         np.testing.assert_array_equal(t[(r + 1) % 4], np.roll(t[r], 1))
@@ -175,42 +174,42 @@ def test_twill_2_2_has_the_diagonal_shift():
 
 
 def test_twill_n_m():
-    t = hf.twill(2, 1)
+    t = patterns.twill(2, 1)
     assert t.shape == (3, 3)
     np.testing.assert_array_equal(t[0], [1, 1, 0])
     np.testing.assert_array_equal(t[1], [0, 1, 1])
-    np.testing.assert_array_equal(hf.twill(1, 3)[0], [1, 0, 0, 0])
+    np.testing.assert_array_equal(patterns.twill(1, 3)[0], [1, 0, 0, 0])
 
 
 @pytest.mark.parametrize("n,step", [(5, 2), (7, 2), (8, 3), (10, 3)])
 def test_satin_has_one_warp_float_per_row_with_the_step(n, step):
-    s = hf.satin(n)
+    s = patterns.satin(n)
     assert s.shape == (n, n)
     assert (s.sum(axis=1) == 1).all() and (s.sum(axis=0) == 1).all()
     pos = s.argmax(axis=1)
     np.testing.assert_array_equal((pos[1:] - pos[:-1]) % n, step)
     assert pos[0] == 0
-    np.testing.assert_array_equal(hf.satin(n, warp_faced=True), 1 - s)
+    np.testing.assert_array_equal(patterns.satin(n, warp_faced=True), 1 - s)
 
 
 def test_satin_explicit_step_and_impossible_satins():
-    s = hf.satin(8, 5)
+    s = patterns.satin(8, 5)
     np.testing.assert_array_equal(s.argmax(axis=1), (np.arange(8) * 5) % 8)
     for bad in [(4,), (6,), (5, 1), (5, 4), (8, 2)]:
         with pytest.raises(InputError):
-            hf.satin(*bad)
+            patterns.satin(*bad)
 
 
 def test_pattern_from_spec():
-    np.testing.assert_array_equal(hf.pattern_from_spec("plain"), hf.plain())
-    np.testing.assert_array_equal(hf.pattern_from_spec(" Twill 2 / 1 "), hf.twill(2, 1))
-    np.testing.assert_array_equal(hf.pattern_from_spec("twill 3"), hf.twill(3, 3))
-    np.testing.assert_array_equal(hf.pattern_from_spec("satin 8/5"), hf.satin(8, 5))
-    np.testing.assert_array_equal(hf.pattern_from_spec("basket 3"), hf.basket(3))
+    np.testing.assert_array_equal(patterns.pattern_from_spec("plain"), patterns.plain())
+    np.testing.assert_array_equal(patterns.pattern_from_spec(" Twill 2 / 1 "), patterns.twill(2, 1))
+    np.testing.assert_array_equal(patterns.pattern_from_spec("twill 3"), patterns.twill(3, 3))
+    np.testing.assert_array_equal(patterns.pattern_from_spec("satin 8/5"), patterns.satin(8, 5))
+    np.testing.assert_array_equal(patterns.pattern_from_spec("basket 3"), patterns.basket(3))
     with pytest.raises(InputError, match="did you mean 'twill'"):
-        hf.pattern_from_spec("twil 2/2")
+        patterns.pattern_from_spec("twil 2/2")
     with pytest.raises(InputError):
-        hf.pattern_from_spec("plain 2")
+        patterns.pattern_from_spec("plain 2")
 
 
 @pytest.mark.parametrize("bad,match", [
@@ -225,13 +224,13 @@ def test_pattern_from_spec():
 ])
 def test_validate_pattern_rejects(bad, match):
     with pytest.raises(InputError, match=match):
-        hf.validate_pattern(bad) if not isinstance(bad, str) else hf.WeaveParams(pattern=bad)
+        patterns.validate_pattern(bad) if not isinstance(bad, str) else hf.WeaveParams(pattern=bad)
 
 
 def test_validate_pattern_accepts_arrays():
-    p = hf.validate_pattern(np.array([[True, False], [False, True]]))
+    p = patterns.validate_pattern(np.array([[True, False], [False, True]]))
     assert p.dtype == np.int8
-    np.testing.assert_array_equal(p, hf.plain())
+    np.testing.assert_array_equal(p, patterns.plain())
 
 
 # --------------------------------------------------------------------------- weave geometry
@@ -258,7 +257,7 @@ def test_weave_material_follows_the_pattern_at_crossings():
 
 
 def test_weave_crimp_floor_and_height_range():
-    pattern = hf.plain()
+    pattern = patterns.plain()
     extent = (1.0, 1.0)
     yh, crimp = 0.25, 0.4
     spacing = 0.5
@@ -387,8 +386,8 @@ def test_table_6_1_workloads_have_relief(name, res):
     (np.zeros((1, 5)), (1, 1), "2×2"),
     (np.zeros((2, 2), dtype=complex), (1, 1), "real numbers"),
     (np.zeros((2, 2), dtype=bool), (1, 1), "real numbers"),
-    (np.zeros((2, 2)), (0.0, 1.0), "must be > 0"),
-    (np.zeros((2, 2)), (1.0, -1.0), "must be > 0"),
+    (np.zeros((2, 2)), (0.0, 1.0), "must be in"),
+    (np.zeros((2, 2)), (1.0, -1.0), "must be in"),
     (np.zeros((2, 2)), (float("nan"), 1.0), "finite"),
     (np.zeros((2, 2)), (1.0,), "expected 2 numbers"),
 ])
@@ -405,7 +404,7 @@ def test_validate_height_accepts_and_converts():
 def test_tile_rejects_mismatched_materials():
     with pytest.raises(InputError, match="material shape"):
         hf.HeightfieldTile(np.zeros((4, 4)), np.zeros((4, 3), dtype=np.int16), (1, 1), True, "t")
-    with pytest.raises(InputError, match="0..32767"):
+    with pytest.raises(InputError, match="0..255"):
         hf.HeightfieldTile(np.zeros((4, 4)), -np.ones((4, 4), dtype=np.int16), (1, 1), True, "t")
     with pytest.raises(InputError, match="integers"):
         hf.HeightfieldTile(np.zeros((4, 4)), np.zeros((4, 4)), (1, 1), True, "t")
@@ -426,10 +425,10 @@ def test_tile_from_generator_errors():
 
 
 def test_tile_from_generator_accepts_records_and_names_tiles():
-    tile = hf.tile_from_generator("weave", hf.WeaveParams(pattern=hf.twill(2, 2)), (8, 8), (1, 1), False,
+    tile = hf.tile_from_generator("weave", hf.WeaveParams(pattern=patterns.twill(2, 2)), (8, 8), (1, 1), False,
                                   tile_name="mine")
     assert tile.name == "mine" and tile.periodic is False
-    assert hf.WeaveParams(pattern="twill 2/2").pattern == tuple(map(tuple, hf.twill(2, 2).tolist()))
+    assert hf.WeaveParams(pattern="twill 2/2").pattern == tuple(map(tuple, patterns.twill(2, 2).tolist()))
 
 
 # --------------------------------------------------------------------------- images

@@ -7,6 +7,8 @@ import numpy as np
 import pytest
 
 from precompute.core.errors import InputError
+from precompute.geometry import checks
+from precompute.geometry.bezier import bezier_points
 from precompute.geometry.implicit import FREUDENTHAL_TETRAHEDRA, implicit_mesh
 from precompute.geometry.knit import KnitSpec, build_knit
 from precompute.geometry.tile import ClothTile, YarnCurve
@@ -94,7 +96,6 @@ def test_cylinder_watertight_modulo_period(cylinder):
     m = cylinder[3]
     count, directed = _edge_uses_after_weld(m)
     assert np.all(count == 2) and np.all(directed == 1)  # closed and consistently oriented
-    checks = pytest.importorskip("precompute.geometry.checks")
     assert checks.is_watertight_modulo_period(m)
 
 
@@ -131,6 +132,7 @@ def test_face_materials_follow_the_nearest_skeleton():
     assert set(m2.face_material[np.abs(cx - 0.75) < 0.15].tolist()) == {3}
 
 
+@pytest.mark.slow
 def test_jersey_tile_at_a_moderate_grid():
     tile = build_knit(KnitSpec(stitches=2, rows=2))
     t0 = time.perf_counter()
@@ -142,11 +144,9 @@ def test_jersey_tile_at_a_moderate_grid():
     count, directed = _edge_uses_after_weld(m)
     assert np.all(count == 2) and np.all(directed == 1)
     # volume per period ≈ the tubes' volume π r² L (a little less where tubes bend or nearly touch)
-    from precompute.geometry.knit import bezier_samples
-
     length = 0.0
     for c in tile.yarns:
-        p = bezier_samples(c, 64)
+        p = bezier_points(c, 64, with_end=False)
         length += np.linalg.norm(np.diff(np.vstack([p, p[:1] + c.shift]), axis=0), axis=1).sum()
     assert _volume(m) == pytest.approx(math.pi * 0.1 ** 2 * length, rel=0.06)
 

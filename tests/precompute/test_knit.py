@@ -4,7 +4,11 @@ import numpy as np
 import pytest
 
 from precompute.core.errors import InputError
-from precompute.geometry.knit import SEGMENTS_PER_STITCH, STITCHES, KnitSpec, bezier_samples, build_knit, knit_clearance, segment_role, stitch_layout, stitch_skeleton
+from precompute.geometry import checks
+from precompute.geometry.bezier import bezier_points
+from precompute.geometry.knit import SEGMENTS_PER_STITCH, STITCHES, KnitSpec, build_knit, knit_clearance, segment_role, stitch_layout, stitch_skeleton
+from precompute.geometry.tube import tube_mesh
+from precompute.geometry.yarn import YarnSpec
 from precompute.geometry.tile import ClothTile, YarnCurve
 
 ROLES = [segment_role(s) for s in range(SEGMENTS_PER_STITCH)]
@@ -46,24 +50,23 @@ def test_periodic_and_c1(stitch):
         assert np.abs(out_h - in_h).max() < 1e-12  # C1 (uniform parameter steps)
         assert np.linalg.norm(out_h, axis=1).min() > 1e-3  # regular
         # the curve stays within loop_depth of the fabric plane
-        z = bezier_samples(c, 32)[:, 2]
+        z = bezier_points(c, 32, with_end=False)[:, 2]
         assert np.abs(z).max() <= 0.3 * 1.0001
 
 
 def test_periodicity_with_checks_module():
-    checks = pytest.importorskip("precompute.geometry.checks")
     for st in STITCHES:
         assert checks.periodicity_error(build_knit(KnitSpec(stitch=st, stitches=0))) < 1e-9
 
 
 def _crossings(ca, cb, off, n=48):
     """xy-projection crossings of curve ca with cb + off: (seg_a, z_a, z_b) per crossing."""
-    pa = bezier_samples(ca, n)
+    pa = bezier_points(ca, n, with_end=False)
     pa = np.vstack([pa, pa[:1] + ca.shift])
     segs_a = np.repeat(np.arange(ca.n_segments), n)
     out = []
     for i in (-1, 0, 1):
-        pb = bezier_samples(cb, n)
+        pb = bezier_points(cb, n, with_end=False)
         pb = np.vstack([pb, pb[:1] + cb.shift]) + off + [i * cb.shift[0], 0, 0]
         a0, a1 = pa[:-1, None, :2], pa[1:, None, :2]
         b0, b1 = pb[None, :-1, :2], pb[None, 1:, :2]
@@ -150,7 +153,7 @@ def test_clearance_agrees_with_brute_force_and_checks():
     """knit_clearance between different yarns equals a plain all-pairs minimum."""
     tile = build_knit(KnitSpec(stitch="garter"))
     r = tile.yarns[0].radius
-    pts = [np.vstack([bezier_samples(c, 32), bezier_samples(c, 32)[:1] + c.shift]) for c in tile.yarns]
+    pts = [np.vstack([bezier_points(c, 32, with_end=False), bezier_points(c, 32, with_end=False)[:1] + c.shift]) for c in tile.yarns]
     px, py = tile.period
     best = np.inf
     for i in (-1, 0, 1):
@@ -160,7 +163,6 @@ def test_clearance_agrees_with_brute_force_and_checks():
     other = YarnCurve(tile.yarns[1].control, r, 1, tile.yarns[1].materials, tile.yarns[1].shift)
     gap, where, _ = knit_clearance([tile.yarns[0], other], tile.period, samples=32)
     assert gap <= best + 1e-9 and gap >= -1e-3
-    checks = pytest.importorskip("precompute.geometry.checks")
     for st in STITCHES:
         t2 = build_knit(KnitSpec(stitch=st, rows=2))  # two rows: the 3×3 neighbourhood covers every contact
         assert checks.yarn_separation(t2) >= -1e-3 * r
@@ -257,14 +259,13 @@ def test_garter_alternates_knit_and_purl_rows():
 
 
 def test_fibre_sweep_of_a_2x2_jersey():
-    yarn = pytest.importorskip("precompute.geometry.yarn")
-    spec = yarn.YarnSpec(plies=1, fibres_per_ply=16, fibre_twist=2.0)
+    spec = YarnSpec(plies=1, fibres_per_ply=16, fibre_twist=2.0)
     tile = build_knit(KnitSpec(stitches=2, rows=2, row_materials=(0,)), spec, name="bench")
     assert tile.name == "bench" and len(tile.strands) == 2 * 16  # one material: no splits
     assert all(s.shift is not None and np.allclose(s.shift, [2.0, 0, 0]) for s in tile.strands)
     tile2 = build_knit(KnitSpec(stitches=2, rows=2), spec)
     assert {s.material for s in tile2.strands} == {0, 1}
-    mesh = yarn.tube_mesh(tile.strands[:4], sides=4, period=tile.period)
+    mesh = tube_mesh(tile.strands[:4], sides=4, period=tile.period)
     assert mesh.n_faces > 0
 
 

@@ -11,23 +11,11 @@ import pytest
 from precompute import bundle, directions, bake as pipeline, presets
 from precompute.measure import meshgonio
 from precompute.visibility import mesh as meshvis
-from precompute.directions import regions
+from precompute.visibility.shadows.fractions import ShadowFractions
 from precompute.geometry.tile import MeshTile
+from tests.precompute.tiles import sheet
 
 REPO = Path(__file__).resolve().parents[2]
-
-
-def _tiles():
-    import importlib.util
-
-    spec = importlib.util.spec_from_file_location("_mesh_tiles", Path(__file__).with_name("test_meshgonio.py"))
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
-
-
-_t = _tiles()
-sheet = _t.sheet
 
 MATS = [((0.7, 0.5, 0.3), 0.1, 15.0, "phong"), ((0.2, 0.3, 0.9), 0.0, 40.0, "blinn-phong")]
 
@@ -53,7 +41,7 @@ def reference(discretization):
     mesh, _ = prepare_mesh(two_material_sheet())
     surf = meshgonio.build_surface(mesh, discretization, resolution=16)
     vis = meshvis.surface_visibility(surf, directions.make(32))
-    return surf, vis, regions.ShadowFractions.fit(vis, 10)
+    return surf, vis, ShadowFractions.fit(vis, 10)
 
 
 @pytest.mark.parametrize("discretization", ["vertices", "atlas"])
@@ -83,16 +71,16 @@ def test_surface_visibility_and_shadow_fractions_round_trip(tmp_path, discretiza
         assert np.all(v.hit_entry[~v.hit] == -1)
     else:
         assert v.hit_entry is None
-        assert np.allclose(v.hit_uv[di, si], surf._uv(face, bary), atol=1e-6)
+        assert np.allclose(v.hit_uv[di, si], surf.atlas_uv(face, bary), atol=1e-6)
         assert np.all(np.isnan(v.hit_uv[~v.hit]))
     f = b.shadow_fractions
-    assert isinstance(f, regions.ShadowFractions) and f.n_regions == 10 and f.shape == tuple(surf.shape)
+    assert isinstance(f, ShadowFractions) and f.n_regions == 10 and f.shape == tuple(surf.shape)
     assert np.allclose(f.centres, fr.centres) and f.exponent == fr.exponent
     lights = directions.hemisphere(7).vectors
     # Half floats: fractions to about 3 significant digits.
     assert np.allclose(f.evaluate(lights), fr.evaluate(lights), atol=2e-3)
     # The stored fractions are those of the stored visibility.
-    assert np.allclose(regions.ShadowFractions.fit(v, fr.centres).fractions, fr.fractions, atol=1e-6)
+    assert np.allclose(ShadowFractions.fit(v, fr.centres).fractions, fr.fractions, atol=1e-6)
     assert len(b.products["shadow_fractions"]["files"]) == 3  # ceil(10 / 4)
 
 
@@ -103,7 +91,7 @@ def test_vertex_table_images_hold_entries_in_rows(tmp_path):
     w = bundle.table_width(t)
     assert b.manifest["files"]["surface_position.exr"]["shape"][:2] == [-(-t // w), w]
     assert b.manifest["files"]["visibility.exr"]["shape"][:2] == [32, t]
-    img = b._read("visibility.exr")
+    img = b.read_file("visibility.exr")
     hit = img[..., 2] == 1
     ent = img[..., 0][hit]
     assert np.all(ent == np.rint(ent)) and ent.max() < t  # exact integer entries
@@ -132,6 +120,7 @@ def run_cli(*args):
                           text=True, timeout=120)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("products", [("brdf",), ("brdf", "btf")])
 def test_inspect_and_contact_sheet_of_mesh_bundles(tmp_path, products):
     from precompute.bundle import contact_sheet

@@ -9,7 +9,6 @@ from __future__ import annotations
 import os
 import subprocess
 import sys
-import textwrap
 from pathlib import Path
 
 import numpy as np
@@ -17,6 +16,8 @@ import pytest
 
 from precompute import bundle, tilefiles as meshio
 from precompute.geometry.tile import MeshTile
+from tests.precompute.progress_lines import cancel_once_working
+from tests.precompute.tiles import sheet, weave_preset_text
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -29,18 +30,8 @@ def run_cli(*args, timeout=120) -> subprocess.CompletedProcess:
 
 
 def sheet_mesh(n=6, period=(1.0, 1.0)):
-    px, py = period
-    x = np.linspace(0.0, px, n + 1)
-    y = np.linspace(0.0, py, n + 1)
-    xx, yy = np.meshgrid(x, y)
-    zz = 0.1 * np.sin(2 * np.pi * xx / px) * np.sin(2 * np.pi * yy / py)
-    v = np.stack([xx, yy, zz], -1).reshape(-1, 3)
-    f = []
-    for i in range(n):
-        for j in range(n):
-            a = i * (n + 1) + j
-            f += [(a, a + 1, a + n + 2), (a, a + n + 2, a + n + 1)]
-    return MeshTile(vertices=v, faces=f, period=period, name="sheet")
+    """The shared bumpy sheet, amplitude 0.1."""
+    return sheet(n, amplitude=0.1, period=period)
 
 
 @pytest.fixture(scope="module")
@@ -140,35 +131,7 @@ def test_user_errors_are_one_line_and_write_nothing(case, tiles, tmp_path):
 
 def test_bake_accepts_a_mesh_preset(tmp_path):
     preset = tmp_path / "tiny-weave.toml"
-    preset.write_text(textwrap.dedent("""\
-        schema = 1
-        name = "tiny-weave"
-
-        [weave]
-        pattern = "plain"
-        warp_spacing = 0.5
-        weft_spacing = 0.5
-        warp_radius = 0.12
-        weft_radius = 0.12
-        warp_materials = [0]
-        weft_materials = [0]
-
-        [mesh]
-        sides = 5
-
-        [[materials]]
-        name = "cotton"
-        albedo = [0.7, 0.6, 0.5]
-
-        [bake]
-        directions = 32
-        bounces = 1
-        brdf_lights = 3
-        brdf_views = 3
-        btf_views = 2
-        btf_lights = 2
-        btf_resolution = 8
-        """))
+    preset.write_text(weave_preset_text("tiny-weave", directions=32))
     out = tmp_path / "w.loom"
     r = run_cli("bake", preset, "--out", out, "--quiet")
     assert r.returncode == 0, r.stderr
@@ -182,27 +145,9 @@ def test_bake_accepts_a_mesh_preset(tmp_path):
 
 
 def test_sigterm_cancels_a_btf_and_writes_nothing(tiles, tmp_path):
-    import json
-    import signal
-    import time
-
     out = tmp_path / "big.loom"
-    env = dict(os.environ)
-    env.pop("LOOMLIGHT_MAX_MEMORY", None)
-    cmd = [sys.executable, "-m", "precompute", "btf", "--mesh", str(tiles / "sheet.ply"), "--views", "40",
-           "--lights", "40", "--res", "64", "--out", str(out), "--progress-format", "json"]
-    proc = subprocess.Popen(cmd, cwd=REPO, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    try:
-        first = proc.stderr.readline()
-        assert json.loads(first)["fraction"] == 0.0, first
-        time.sleep(0.3)
-        assert proc.poll() is None, "the job finished before it could be cancelled"
-        proc.send_signal(signal.SIGTERM)
-        stdout, stderr = proc.communicate(timeout=60)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.communicate()
-    assert proc.returncode == 130, (proc.returncode, stderr)
+    status, _, stderr = cancel_once_working(["btf", "--mesh", tiles / "sheet.ply", "--views", "40", "--lights", "40",
+                                             "--res", "64", "--out", out], REPO)
+    assert status == 130, (status, stderr)
     assert stderr.splitlines()[-1] == "cancelled; nothing written"
     assert not out.exists() and leftovers(out) == []

@@ -4,65 +4,10 @@ import numpy as np
 import pytest
 
 from precompute import directions
-from precompute.measure import meshgonio
+from precompute.measure import meshgonio, raygrid
 from precompute.core.errors import InputError
 from precompute.geometry.tile import MeshTile
-
-GREY = [((0.8, 0.8, 0.8), 0.0, 20.0, "phong")]
-WHITE = [((1.0, 1.0, 1.0), 0.0, 20.0, "phong")]
-
-
-# ------------------------------------------------------------------ tiles
-def plane(period=(1.0, 1.0), z=0.0):
-    px, py = period
-    return MeshTile(vertices=[[0, 0, z], [px, 0, z], [px, py, z], [0, py, z]],
-                    faces=[[0, 1, 2], [0, 2, 3]], period=period, name="plane")
-
-
-def sheet(n=16, amplitude=0.15, normals=False):
-    """A closed periodic bumpy sheet z = a sin(2πx) sin(2πy) over one 1×1 period."""
-    x = np.linspace(0.0, 1.0, n + 1)
-    xx, yy = np.meshgrid(x, x)
-    zz = amplitude * np.sin(2 * np.pi * xx) * np.sin(2 * np.pi * yy)
-    v = np.stack([xx, yy, zz], -1).reshape(-1, 3)
-    f = []
-    for i in range(n):
-        for j in range(n):
-            a = i * (n + 1) + j
-            f += [(a, a + 1, a + n + 2), (a, a + n + 2, a + n + 1)]
-    nrm = None
-    if normals:
-        gx = amplitude * 2 * np.pi * np.cos(2 * np.pi * xx) * np.sin(2 * np.pi * yy)
-        gy = amplitude * 2 * np.pi * np.sin(2 * np.pi * xx) * np.cos(2 * np.pi * yy)
-        nrm = np.stack([-gx, -gy, np.ones_like(gx)], -1).reshape(-1, 3)
-        nrm /= np.linalg.norm(nrm, axis=1, keepdims=True)
-    return MeshTile(vertices=v, faces=f, period=(1.0, 1.0), normals=nrm, name="sheet")
-
-
-def box(x0, x1, y0, y1, z0, z1, along):
-    """Vertices and outward faces of a box open at both ends along ``along`` ('x' or 'y')."""
-    if along == "x":
-        ring = [(y0, z0), (y1, z0), (y1, z1), (y0, z1)]
-        v = [(x, a, b) for x in (x0, x1) for a, b in ring]
-    else:
-        ring = [(x0, z0), (x0, z1), (x1, z1), (x1, z0)]
-        v = [(a, y, b) for y in (y0, y1) for a, b in ring]
-    f = []
-    for k in range(4):
-        a, b = k, (k + 1) % 4
-        f += [(a, 4 + b, 4 + a), (a, b, 4 + b)]
-    return v, f
-
-
-def bars(width=0.3, thickness=0.2, cross=False, period=(1.0, 1.0)):
-    """Parallel bars along x (width along y), optionally crossed by bars along y: a tile with holes."""
-    px, py = period
-    v, f = box(0, px, (py - width) / 2, (py + width) / 2, 0, thickness, "x")
-    if cross:
-        v2, f2 = box((px - width) / 2, (px + width) / 2, 0, py, thickness, 2 * thickness, "y")
-        f += [tuple(i + len(v) for i in t) for t in f2]
-        v += v2
-    return MeshTile(vertices=v, faces=f, period=period, name="bars")
+from tests.precompute.tiles import GREY, WHITE, bars, box, plane, sheet
 
 
 # ------------------------------------------------------------------ tests
@@ -89,13 +34,14 @@ def test_plane_bsdf_is_opaque_and_dark_from_the_other_side():
     assert np.all(t.transparency == 0)
 
 
+@pytest.mark.slow
 def test_albedo_one_reflects_at_most_what_arrives():
     """Closed sheet, no transmission: ∫ f cos θ_v dω_v ≤ 1 for every light, within Monte Carlo error.
 
     The ray-grid estimate is repeated with three jitter seeds; its error is
     the standard error of their mean (σ/√3). Before the flux scale of the
     smooth normals and the conserving gathers (TileRays.flux_scale,
-    MeshGonio._sample_scale, MeshGonio._conserve_factor) this tile reflected up
+    MeshGonio.sample_scale, Transport.conserve_factor) this tile reflected up
     to 1.025 with three bounces.
     """
     dset = directions.hemisphere(200)
@@ -121,7 +67,7 @@ def test_flux_scale_removes_the_gain_of_smooth_normals():
     from precompute.surfaces import prepare_mesh
 
     mesh, _ = prepare_mesh(sheet(12))  # area-weighted vertex normals computed by prepare_mesh
-    g = meshgonio.TileRays(mesh)
+    g = raygrid.TileRays(mesh)
     v, f = mesh.vertices, mesh.faces
     fn2 = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])  # 2·area·n_g
     # Independent reference: a fine Monte Carlo integral of ⟨n_s, l⟩⁺ over every triangle.
@@ -138,9 +84,10 @@ def test_flux_scale_removes_the_gain_of_smooth_normals():
         smooth = area @ np.clip(ns @ l, 0, None).mean(axis=1)
         assert np.isclose(g.flux_scale(l), min(1.0, geo / smooth), atol=2e-3)
     assert g.flux_scale([0, 0, 1.0]) < 0.985  # the gain this corrects (2–3 % on this tile)
-    assert meshgonio.TileRays(plane()).flux_scale([0.3, 0.2, 0.9]) == 1.0
+    assert raygrid.TileRays(plane()).flux_scale([0.3, 0.2, 0.9]) == 1.0
 
 
+@pytest.mark.slow
 def test_reciprocity_within_monte_carlo_error():
     d = directions.hemisphere(10).vectors
     # Faceted sheet (face normals): the direct term is symmetric in (l, v) in expectation.
@@ -162,7 +109,7 @@ def test_bars_transparency_is_the_open_area(width):
     # Views tilted across the bars (in the y–z plane) and along them (x–z plane).
     across = np.stack([np.zeros(3), np.sin(theta), np.cos(theta)], 1)
     along = np.stack([np.sin(theta), np.zeros(3), np.cos(theta)], 1)
-    tr = meshgonio.transparency(tile, np.concatenate([across, along]), res=64)
+    tr = raygrid.transparency(tile, np.concatenate([across, along]), res=64)
     open_across = np.maximum(0.0, 1.0 - (width + thick * np.tan(theta)))
     assert np.allclose(tr[:3], open_across, atol=1.5 / 64)
     assert np.allclose(tr[3:], 1.0 - width, atol=1.5 / 64)
@@ -173,7 +120,7 @@ def test_bars_transparency_is_the_open_area(width):
 
 def test_grid_of_crossed_bars_has_the_analytic_open_area():
     w = 0.25
-    tr = meshgonio.transparency(bars(w, 0.1, cross=True), [[0, 0, 1.0], [0, 0, -1.0]], res=64, jitter=False)
+    tr = raygrid.transparency(bars(w, 0.1, cross=True), [[0, 0, 1.0], [0, 0, -1.0]], res=64, jitter=False)
     assert np.allclose(tr, (1 - w) ** 2, atol=1e-9)
 
 
@@ -192,12 +139,12 @@ def test_bsdf_sees_light_from_below_through_holes():
 
 
 def test_ray_grid_is_stratified_over_one_period():
-    pts = meshgonio.ray_grid((2.0, 1.0), 8, supersample=2, seed=3)
+    pts = raygrid.ray_grid((2.0, 1.0), 8, supersample=2, seed=3)
     assert pts.shape == (8, 8, 4, 2)
     cell = np.floor(pts / np.array([2.0 / 8, 1.0 / 8])).astype(int)
     assert np.all(cell[..., 0] == np.arange(8)[None, :, None])
     assert np.all(cell[..., 1] == np.arange(8)[:, None, None])
-    assert np.array_equal(pts, meshgonio.ray_grid((2.0, 1.0), 8, supersample=2, seed=3))
+    assert np.array_equal(pts, raygrid.ray_grid((2.0, 1.0), 8, supersample=2, seed=3))
 
 
 def test_user_errors_are_input_errors():
@@ -211,28 +158,6 @@ def test_user_errors_are_input_errors():
         meshgonio.mesh_brdf(tile, GREY, bounces=0)
     with pytest.raises(InputError, match="horizontal"):
         meshgonio.mesh_brdf(plane(), GREY, [[0, 0, 1.0]], [[1.0, 0, 0]], bounces=0)
-
-
-def test_batched_shortcuts_match_the_transport():
-    """The engine's per-light and multi-channel shortcuts give the sums of precompute.transport."""
-    g = meshgonio.MeshGonio(sheet(8, normals=True), [((0.6, 0.5, 0.4), 0.2, 12.0, "phong")], bounces=2,
-                            directions=32, discretization="vertices")
-    tr = g.transport
-    rng = np.random.default_rng(0)
-    for l in directions.hemisphere(4).vectors:
-        e_q = rng.random(tr.table.n_texels).astype(np.float32)
-        ref = tr.reflect_light(l) * e_q[tr.table.target_texel][:, None]
-        assert np.allclose(g._reflect_light(l, e_q), ref, rtol=1e-5, atol=1e-7)
-    y = rng.random((len(tr.table.targets), 6)).astype(np.float32)
-    assert np.allclose(meshgonio._primary(tr.table, y), tr.table.primary(y), rtol=1e-6)
-    # The conservation factors' received flux is the explicit sum over the gathered pairs.
-    g._conserve_factor(y, "primary")
-    c = g._conserve_data
-    recv = g.surface.area[tr.table.pair_texel]
-    assert np.allclose(c["primary"] @ y, recv @ tr.table.primary(y), rtol=1e-4)
-    assert np.allclose(c["secondary"] @ y, recv @ tr.table.secondary(y), rtol=1e-4)
-    f = g._conserve_factor(y, "primary")
-    assert f.shape == (6,) and np.all((f > 0) & (f <= 1))
 
 
 # ------------------------------------------------------------------ buried samples, final gathers
@@ -287,32 +212,35 @@ def test_lookups_skip_buried_samples():
     unburied_near = ~g.buried[t.target_texel[t.nearest]]
     assert np.all(unburied_near[some])
     # The hits of a view read the same way.
-    r = g.trace_view([0.3, 0.2, 0.93], meshgonio.ray_grid(g.period, 32))
-    idx, w = g._prepare(r, True)["taps"]
+    r = g.trace_view([0.3, 0.2, 0.93], raygrid.ray_grid(g.period, 32))
+    idx, w = g.prepare(r, True)["taps"]
     b = g.buried[idx]
     ok = ~b.all(axis=1)
     assert np.any(b[ok]) and np.all(w[ok][b[ok]] == 0) and np.allclose(w[ok].sum(axis=1), 1.0, atol=1e-5)
 
 
+@pytest.mark.slow
 def test_final_gather_estimates_what_the_samples_interpolate():
     """On a smooth sheet the gather at the hits themselves agrees with the interpolated sample gathers."""
     g = meshgonio.MeshGonio(sheet(16, normals=True), GREY, bounces=2, directions=128, discretization="vertices")
     assert not np.any(g.buried)
     v, l = np.array([0.3, 0.1, 0.95]), np.array([-0.6, 0.3, 0.74])
     v, l = v / np.linalg.norm(v), l / np.linalg.norm(l)
-    r = g.trace_view(v, meshgonio.ray_grid(g.period, 32))
-    prep = g._prepare(r, True)
+    r = g.trace_view(v, raygrid.ray_grid(g.period, 32))
+    prep = g.prepare(r, True)
     assert "gather" in prep and prep["gather"] is None  # nothing buried, no crease
-    ind, y_mean = g._indirect(l[None], [v])
+    res = g.indirect(l[None], [v])
+    ind, y_mean = res.indirect, res.sample_radiance
     idx, w = prep["taps"]
     interp = np.einsum("hk,hkc->hc", w, ind[0, 0][idx])
-    fg = g._final_gather(r, prep["brdf"], prep["ndv"], np.ones(len(r.face), bool))
-    own = g._apply_gather(fg, y_mean)[:, 0]
+    fg = g.crease_gather(r, prep["brdf"], prep["ndv"], np.ones(len(r.face), bool))
+    own = g.apply_crease_gather(fg, y_mean)[:, 0]
     assert interp.mean() > 0.01 * 0.8 / np.pi
     assert abs(own.mean() / interp.mean() - 1) < 0.1
     assert np.corrcoef(own[:, 0], interp[:, 0])[0, 1] > 0.8
 
 
+@pytest.mark.slow
 def test_final_gathers_at_creases_reflect_at_most_what_arrives():
     """Albedo 1, a closed sheet with a bar through it: buried samples and crease gathers conserve energy."""
     dset = directions.hemisphere(120)

@@ -5,15 +5,14 @@ import pytest
 
 from precompute import directions, surfaces as surface, visibility
 from precompute.visibility import mesh as meshvis
+from precompute.visibility.shadows.lights import interpolated_shadows, ray_traced_shadows
+from precompute.transport import surface_lookup
 from precompute.geometry.tile import MeshTile
+from precompute.geometry.tube import cloth_mesh
+from precompute.geometry.weave import WeaveSpec, build_weave
 from precompute.core.raycast import TileScene
 from precompute.visibility import heightfield_mesh
-
-
-def bumpy(n=24, amp=0.15):
-    x = (np.arange(n) + 0.5) / n
-    xx, yy = np.meshgrid(x, x)
-    return amp * np.sin(2 * np.pi * xx) * np.sin(2 * np.pi * yy)
+from tests.precompute.tiles import bumpy
 
 
 def hf_tile(h, periodic=True):
@@ -115,8 +114,8 @@ def test_atlas_visibility_and_shadows():
     assert vis.distance.dtype == np.float32 and np.all(vis.distance[vis.hit] > 0)
     light = np.array([0.6, 0.1, 0.5])
     light = light / np.linalg.norm(light)
-    exact = meshvis.ray_traced_shadows(s, light)
-    smooth = meshvis.interpolated_shadows(vis, light)
+    exact = ray_traced_shadows(s, light)
+    smooth = interpolated_shadows(vis, light)
     assert exact.shape == (s.n_samples,) and np.all((smooth >= 0) & (smooth <= 1 + 1e-6))
     facing = s.valid & (s.normals @ light > 0.2)
     assert np.mean(np.abs(exact[facing] - smooth[facing]) < 0.5) > 0.9
@@ -130,15 +129,15 @@ def test_reentry_cap():
     d /= np.linalg.norm(d)
     capped = meshvis.surface_visibility(s, d, max_reentries=0)
     full = meshvis.surface_visibility(s, d, max_reentries=50)
-    assert capped.hit.sum() <= full.hit.sum()
-    assert capped.capped >= 0 and capped.escaped[capped.traced & ~capped.hit].all()
+    # Grazing rays wrap around the period several times: without re-entries some stop early.
+    assert capped.capped > 0 and full.capped == 0
+    assert capped.hit.sum() < full.hit.sum()
+    assert capped.escaped[capped.traced & ~capped.hit].all()  # a capped ray counts as seeing the sky
 
 
 def test_a_woven_tube_mesh_end_to_end():
     """A generated weave (tubes overhanging the period): atlas and vertex table see the same occlusion."""
-    weave = pytest.importorskip("precompute.geometry.weave")
-    yarn = pytest.importorskip("precompute.geometry.yarn")
-    m = yarn.cloth_mesh(weave.build_weave(weave.WeaveSpec()))
+    m = cloth_mesh(build_weave(WeaveSpec()))
     prepared, warnings = surface.prepare_mesh(m)
     assert warnings == []
     d = directions.sphere(128)
@@ -173,7 +172,7 @@ def test_rays_that_meet_the_back_of_a_triangle_gather_nothing():
     d = directions.sphere(64)
     vis = meshvis.surface_visibility(s, d)
     back = meshvis.back_face_hits(s, vis)
-    table = meshvis.surface_lookup(s, vis)
+    table = surface_lookup(s, vis)
     active = np.zeros(vis.face.shape, bool)
     active.flat[table.pairs] = True
     on_plane = s.valid & (np.abs(s.positions[:, 2]) < 1e-9) & (s.normals[:, 2] > 0.99)

@@ -207,7 +207,7 @@ def test_a_preset_with_several_mistakes_reports_them_all_on_one_line(tmp_path):
     assert line.startswith(f"error: {preset}: 8 problems: ")
     for part in ("name: 'Bad' must match", "weave.crimpp: unknown key (did you mean 'crimp'?)",
                  "weave.pattern: rows differ in length", "weave.warp_radius: warp yarns of radius 0.3",
-                 "yarn.plies: must be >= 1", "mesh.sides: must be in [3, 64]",
+                 "yarn.plies: must be in [1, 64]", "mesh.sides: must be in [3, 64]",
                  "materials[0].specular: albedo + specular must be <= 1",
                  "materials: [weave] warp_materials/weft_materials uses material ids 0..1, so it needs 2"):
         assert part in line, part

@@ -1,12 +1,16 @@
 """``precompute`` is the bpy-free backend: every module imports and a bake runs without Blender.
 
-Checked in a fresh interpreter (so nothing the test session imported counts)
-that also refuses any attempt to import Blender's modules: a module that
-tries ``import bpy`` inside ``try/except ImportError`` is caught too.
+Checked twice: on the source (no ``import`` of a Blender module anywhere in
+``precompute/``, inside functions included — the Blender-side code lives in
+``workers/``), and in a fresh interpreter (so nothing the test session
+imported counts) that also refuses any attempt to import Blender's modules:
+a module that tries ``import bpy`` inside ``try/except ImportError`` is
+caught too.
 """
 
 from __future__ import annotations
 
+import ast
 import json
 import subprocess
 import sys
@@ -14,6 +18,35 @@ import textwrap
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[2]
+#: Blender's Python modules, none of which ``precompute`` may import.
+BLENDER_MODULES = frozenset({"bpy", "bmesh", "mathutils", "gpu", "bpy_extras", "gpu_extras"})
+
+
+def blender_imports(source: str, filename: str = "<source>") -> list[tuple[int, str]]:
+    """(line, module) of every import of a Blender module in ``source``, at any depth."""
+    found = []
+    for node in ast.walk(ast.parse(source, filename)):
+        if isinstance(node, ast.Import):
+            names = [a.name for a in node.names]
+        elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+            names = [node.module]
+        else:
+            continue
+        found += [(node.lineno, n) for n in names if n.split(".")[0] in BLENDER_MODULES]
+    return sorted(found)
+
+
+def test_no_source_file_of_precompute_imports_blender():
+    offenders = [f"{p.relative_to(REPO)}:{line}: import {name}"
+                 for p in sorted((REPO / "precompute").rglob("*.py"))
+                 for line, name in blender_imports(p.read_text(encoding="utf-8"), str(p))]
+    assert offenders == [], "\n".join(offenders)
+
+
+def test_the_source_check_sees_imports_inside_functions():
+    src = "def f():\n    import numpy\n    if True:\n        from mathutils import Vector\n    import bpy.ops as o\n"
+    assert blender_imports(src) == [(4, "mathutils"), (5, "bpy.ops")]
+    assert blender_imports("import bpy_like\nfrom .bpy import x\n") == []  # other names, relative imports
 
 SCRIPT = textwrap.dedent(r"""
     import importlib, importlib.abc, json, pkgutil, sys, tempfile

@@ -11,6 +11,10 @@ import pytest
 from precompute import presets
 from precompute.core.errors import InputError, LoomlightError, PresetError
 from precompute.geometry import heightfields as hf
+from precompute.geometry.knit import KnitSpec
+from precompute.geometry.tile import ClothTile, MeshTile
+from precompute.geometry.weave import WeaveSpec
+from precompute.geometry.yarn import YarnSpec
 
 BUNDLED = presets.bundled()
 #: The bundled heightfield presets (the others are weave and knit mesh tiles, tested below).
@@ -174,7 +178,7 @@ def test_bake_settings_stand_alone_and_replace():
     assert (c.seed, c.bounces, c.directions) == (5, 0, 64) and b.seed == 0
     with pytest.raises(InputError, match="did you mean 'bounces'"):
         b.replace(bounce=1)
-    with pytest.raises(InputError, match="directions: must be >= 3"):
+    with pytest.raises(InputError, match=r"directions: must be in \[3, 65536\]"):
         b.replace(directions=2)
     with pytest.raises(InputError, match="expected an integer, got boolean"):
         presets.BakeSettings(seed=True)
@@ -313,17 +317,17 @@ def problems_of_file(tmp_path, text):
     # out of range
     (set_in(minimal(), ["heightfield", "resolution"], [2, 16]), "heightfield.resolution[0]: must be in [4, 4096], got 2"),
     (set_in(minimal(), ["heightfield", "resolution"], [16, 5000]), "heightfield.resolution[1]: must be in [4, 4096], got 5000"),
-    (set_in(minimal(), ["heightfield", "extent"], [1.0, 0.0]), "heightfield.extent[1]: must be > 0, got 0"),
+    (set_in(minimal(), ["heightfield", "extent"], [1.0, 0.0]), "heightfield.extent[1]: must be in [1e-06, 1e+06], got 0"),
     (set_in(minimal(), ["heightfield", "weave", "yarn_width"], 1.2), "heightfield.weave.yarn_width: must be in (0, 1], got 1.2"),
     (set_in(minimal(), ["heightfield", "weave", "crimp"], 1.0), "heightfield.weave.crimp: must be in [0, 1), got 1"),
     (set_in(minimal(), ["materials", 0, "albedo"], [0.5, 1.5, 0.5]), "materials[0].albedo[1]: must be in [0, 1], got 1.5"),
-    (set_in(minimal(), ["materials", 0, "exponent"], 0), "materials[0].exponent: must be > 0, got 0"),
+    (set_in(minimal(), ["materials", 0, "exponent"], 0), "materials[0].exponent: must be in (0, 1e+06], got 0"),
     (set_in(minimal(), ["materials", 0, "lobe"], "ward"), "materials[0].lobe: must be one of 'phong', 'blinn-phong', got string 'ward'"),
     (set_in(minimal(), ["materials", 0, "specular"], 0.6), "materials[0].specular: albedo + specular must be <= 1 in every channel (energy), got 0.5 + 0.6 = 1.1"),
-    (minimal(bake={"directions": 2}), "bake.directions: must be >= 3, got 2"),
-    (minimal(bake={"bounces": -1}), "bake.bounces: must be >= 0, got -1"),
+    (minimal(bake={"directions": 2}), "bake.directions: must be in [3, 65536], got 2"),
+    (minimal(bake={"bounces": -1}), "bake.bounces: must be in [0, 64], got -1"),
     (minimal(bake={"environment": [0, -1, 0]}), "bake.environment[1]: must be >= 0, got -1"),
-    (minimal(bake={"brdf_lights": 0}), "bake.brdf_lights: must be >= 1, got 0"),
+    (minimal(bake={"brdf_lights": 0}), "bake.brdf_lights: must be in [1, 65536], got 0"),
     (minimal(bake={"curvature_step": 0.0}), "bake.curvature_step: must be > 0, got 0"),
     (minimal(bake={"seed": -3}), "bake.seed: must be >= 0, got -3"),
     (minimal(bake={"direction_domain": "hemi"}), "bake.direction_domain: must be one of 'sphere', 'hemisphere', got string 'hemi'"),
@@ -412,13 +416,13 @@ def test_every_problem_in_one_file_is_reported_together(tmp_path):
         "name: 'Bad Name' must match",
         "heightfield.corduroy: parameters for generator 'corduroy'",
         "heightfield.resolution[1]: expected an integer, got boolean true",
-        "heightfield.extent[1]: must be > 0, got -1",
+        "heightfield.extent[1]: must be in [1e-06, 1e+06], got -1",
         "heightfield.weave.yarn_widht: unknown key (did you mean 'yarn_width'?)",
         "heightfield.weave.pattern: rows differ in length",
         "materials[0].lobe: must be one of",
         "materials[0].specular: albedo + specular must be <= 1",
         "materials: generator 'weave' uses material ids 0..1",
-        "bake.directions: must be >= 3, got 2",
+        "bake.directions: must be in [3, 65536], got 2",
         "bake.direction_method: must be one of 'fibonacci', 'hammersley', got string 'fibonaci' (did you mean 'fibonacci'?)",
         "bake.lights[0]: must not be the zero vector",
         "bake.lights[1]: must point above the surface",
@@ -431,11 +435,6 @@ def test_every_problem_in_one_file_is_reported_together(tmp_path):
 
 
 # --------------------------------------------------------------------------- mesh presets: [weave], [knit], [yarn], [mesh]
-
-from precompute.geometry.knit import KnitSpec  # noqa: E402
-from precompute.geometry.tile import ClothTile, MeshTile  # noqa: E402
-from precompute.geometry.weave import WeaveSpec  # noqa: E402
-from precompute.geometry.yarn import YarnSpec  # noqa: E402
 
 MESH_PRESETS = ("plain-weave-cotton", "denim-twill", "satin-5", "jersey-wool", "rib-1x1", "purl", "garter")
 
@@ -542,7 +541,7 @@ def test_implicit_mesher():
     (set_in(weave_doc(), ["weave", "weft_materials"], [1, 2]),
      "materials: [weave] warp_materials/weft_materials uses material ids 0..2, so it needs 3 [[materials]] entries; 2 defined"),
     (set_in(weave_doc(), ["weave", "warp_materials"], [0, "x"]), "weave.warp_materials[1]: must be an integer >= 0, got string 'x'"),
-    (weave_doc(yarn={"plies": 0}), "yarn.plies: must be >= 1, got 0"),
+    (weave_doc(yarn={"plies": 0}), "yarn.plies: must be in [1, 64], got 0"),
     (weave_doc(yarn={"fibre_twists": 1.0}), "yarn.fibre_twists: unknown key (did you mean 'fibre_twist'?)"),
     (weave_doc(yarn={"ply_twist": "S"}), "yarn.ply_twist: expected a number, got string 'S'"),
     (weave_doc(yarn={"fibre_layout": "bitmap"}), "yarn.cross_section: is required with fibre_layout 'bitmap'"),
@@ -595,7 +594,7 @@ def test_every_problem_of_a_knit_preset_is_reported_together(tmp_path):
         "knit.yarn_radus: unknown key (did you mean 'yarn_radius'?)",
         "knit.stitches: rib1x1 repeats every 2 stitches",
         "yarn.twist: unknown key",
-        "yarn.plies: must be >= 1, got 0",
+        "yarn.plies: must be in [1, 64], got 0",
         "mesh.mesher: must be one of 'tubes', 'implicit', got string 'marching'",
         "mesh.sides: must be in [3, 64], got 100",
         "materials: [knit] leg_material/loop_material uses material ids 0..2, so it needs 3",

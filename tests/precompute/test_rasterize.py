@@ -5,13 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-pytest.importorskip("embreex")
-
 from precompute.core.errors import InputError
 from precompute.geometry.rasterize import rasterize
 from precompute.geometry.tile import MeshTile
 from precompute.geometry.weave import WeaveSpec, build_weave
-from precompute.geometry.yarn import cloth_mesh
+from precompute.geometry.tube import cloth_mesh
 
 
 def grid_mesh(fn, n, extent, origin=(0.0, 0.0), period=None, material=0):

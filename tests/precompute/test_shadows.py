@@ -4,8 +4,10 @@ import numpy as np
 import pytest
 
 from precompute import directions, presets, visibility
+from precompute.core.errors import InputError
 from precompute.visibility.shadows import ellipses as shadows
 from precompute.visibility.shadows.ellipses import ShadowEllipses, ellipse_inside
+from precompute.visibility.shadows.lights import interpolated_shadows, ray_traced_shadows
 
 
 def weave_vis(n_dirs=128):
@@ -55,6 +57,34 @@ def test_interpolated_visibility_is_exact_at_set_directions_and_smooth_between()
     assert (f >= 0).all() and (f <= 1).all()
 
 
+def test_whole_sphere_interpolation_differs_from_the_heightfields_only_below_the_horizon():
+    """The heightfield's hemisphere lookup and the general whole-sphere one share the blend."""
+    vis = weave_vis(128)
+    d = vis.directions
+    up = np.nonzero(d[:, 2] > 0.2)[0][:10]
+    both = interpolated_shadows(vis, d[up])
+    assert both.shape == (len(up),) + vis.shape
+    assert np.array_equal(both, shadows.interpolated_many(vis, d[up]))
+    # Below the base plane the periodic tile is dark for the heightfield
+    # lookup; the whole-sphere one reads the stored (blocked) rays there.
+    low = np.nonzero(d[:, 2] < -0.2)[0][:5]
+    assert not shadows.interpolated_many(vis, d[low]).any()
+    assert np.array_equal(interpolated_shadows(vis, d[low]), vis.escaped[low].astype(np.float32))
+
+
+def test_ray_traced_shadows_take_the_heightfield_surface_and_check_the_light():
+    vis = weave_vis(64)
+    l = np.array([0.3, -0.2, 0.6])
+    exact = ray_traced_shadows(vis.surface, l)
+    assert exact.shape == (vis.shape[0] * vis.shape[1],) and exact.dtype == np.float32
+    assert np.array_equal(exact.reshape(vis.shape), shadows.ray_traced(vis, l))
+    assert 0 < exact.mean() < 1
+    for bad in ((0, 0, 0), (1, 0), (np.nan, 0, 1)):
+        with pytest.raises(InputError, match="light direction"):
+            ray_traced_shadows(vis.surface, bad)
+
+
+@pytest.mark.slow
 def test_interpolated_shadows_agree_with_ray_traced_ones():
     vis = weave_vis(256)
     rng = np.random.default_rng(0)
@@ -85,7 +115,7 @@ def test_ellipse_fit_beats_its_covariance_start():
     up = shadows.upper_directions(vis)
     pts = vis.directions[up, :2]
     lit = vis.escaped[up].reshape(len(up), -1).T
-    c0, a0, r0, _ = shadows._fit_init(pts, lit)
+    c0, a0, r0, _ = shadows.covariance_ellipse(pts, lit)
     c, a, r = shadows.fit_ellipses(pts, lit)
 
     def accuracy(c, a, r):

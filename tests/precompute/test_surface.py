@@ -1,19 +1,21 @@
-"""Surface discretizations of mesh tiles: atlases (7.2), vertex tables (7.3), mesh preparation."""
+"""Surface discretizations: heightfield texels (6.2), atlases (7.2), vertex tables (7.3), mesh preparation."""
 
 import numpy as np
 import pytest
 
-from precompute import surfaces as surface
-from precompute.core import vectors
+from precompute import directions, surfaces as surface, visibility
+from precompute.geometry.checks import boundary_edges
+from precompute.surfaces.prepare import edge_lengths
+from precompute.core import microbrdf, vectors
 from precompute.core.errors import InputError
 from precompute.geometry.tile import MeshTile
-from precompute.visibility import heightfield_mesh, heightfield_normals
-
-
-def bumpy(n=24, amp=0.15):
-    x = (np.arange(n) + 0.5) / n
-    xx, yy = np.meshgrid(x, x)
-    return amp * np.sin(2 * np.pi * xx) * np.sin(2 * np.pi * yy)
+from precompute.surfaces.heightfield import heightfield_mesh, heightfield_normals, ray_origins, texel_positions
+from precompute.transport import Transport, heightfield_lookup, surface_lookup
+from precompute.visibility import mesh as meshvis
+from precompute.visibility.shadows import ellipses
+from precompute.visibility.shadows.fractions import ShadowFractions
+from precompute.visibility.shadows.lights import ray_traced_shadows
+from tests.precompute.tiles import bumpy
 
 
 def hf_tile(h, periodic=True, **kw):
@@ -51,10 +53,13 @@ def test_atlas_of_a_flat_plane():
     assert np.all(s.source[~s.valid & ~s.gutter] == -1)
 
 
-@pytest.mark.parametrize("kind", ["atlas", "vertices"])
+@pytest.mark.parametrize("kind", ["atlas", "vertices", "heightfield"])
 def test_lookups_find_the_hit(kind):
     m = hf_tile(bumpy())
-    s = surface.atlas_surface(m, 64) if kind == "atlas" else surface.vertex_surface(m)
+    if kind == "heightfield":
+        s = surface.heightfield_surface(bumpy(), (1.0, 1.0))
+    else:
+        s = surface.atlas_surface(m, 64) if kind == "atlas" else surface.vertex_surface(m)
     rng = np.random.default_rng(0)
     face = rng.integers(0, s.mesh.n_faces, 500)
     b = rng.random((500, 2))
@@ -73,6 +78,55 @@ def test_lookups_find_the_hit(kind):
     assert np.max(np.linalg.norm(d, axis=1)) < 1.5 * spacing * 1.5
 
 
+@pytest.mark.parametrize("periodic", [True, False])
+def test_heightfield_surface_is_the_texture(periodic):
+    h = bumpy(16, amp=0.3)
+    ext = (1.0, 1.5)
+    s = surface.heightfield_surface(h, ext, periodic)
+    assert s.kind == "heightfield" and s.shape == (16, 16) and s.n_samples == 256 and s.taps == 4
+    assert np.array_equal(s.positions, texel_positions(h, ext).reshape(-1, 3))
+    n = heightfield_normals(h, ext, periodic)
+    assert s.normals.dtype == np.float32 and np.array_equal(s.normals, n.reshape(-1, 3).astype(np.float32))
+    # Ray origins are the heightfield's own (from the stored float32 normals).
+    assert np.array_equal(s.origins(), ray_origins(h, ext, n.astype(np.float32).astype(np.float64)).reshape(-1, 3))
+    assert np.allclose(np.einsum("tc,tc->t", s.tangents, s.normals), 0, atol=1e-6) and np.all(s.tangents[:, 0] > 0)
+    assert s.valid.all() and not s.gutter.any() and np.array_equal(s.source, np.arange(256))
+    # Each texel's triangle has the texel's grid vertex as a corner.
+    corners = s.mesh.vertices[s.mesh.faces[s.sample_face]]
+    assert np.all(np.min(np.linalg.norm(corners - s.positions[:, None], axis=2), axis=1) == 0)
+    # Tangent-plane footprints cover the surface: the grid mesh's area, up to
+    # the missing border cells of an open tile.
+    mesh_area = vectors.face_areas(s.mesh.vertices, s.mesh.faces).sum()
+    assert abs(s.area.sum() - mesh_area) < (0.02 if periodic else 0.15) * mesh_area
+    assert np.array_equal(s.fill(np.arange(256.0).reshape(16, 16)), np.arange(256.0).reshape(16, 16))
+    with pytest.raises(InputError, match="material"):
+        surface.heightfield_surface(h, ext, periodic, material=np.zeros(3, int))
+
+
+@pytest.mark.parametrize("periodic", [True, False])
+def test_a_heightfield_surface_through_the_mesh_path_gives_the_heightfield_results(periodic):
+    """One engine, several surfaces: visibility, lookup, shadows and transport agree."""
+    h = bumpy(20, amp=0.3)
+    d = directions.sphere(192)
+    s = surface.heightfield_surface(h, (1.0, 1.0), periodic)
+    hv = visibility.heightfield(h, (1.0, 1.0), d, periodic)
+    sv = meshvis.surface_visibility(s, d)
+    assert np.array_equal(sv.escaped, hv.escaped.reshape(len(d), -1))
+    ht, st = heightfield_lookup(hv), surface_lookup(s, sv)
+    assert np.array_equal(st.pairs, ht.pairs) and np.allclose(st.weights, ht.weights, rtol=1e-6, atol=1e-7)
+    light = np.array([0.5, 0.2, 0.8]) / np.linalg.norm([0.5, 0.2, 0.8])
+    view = np.array([0.0, 0.3, 1.0]) / np.linalg.norm([0.0, 0.3, 1.0])
+    lv = ray_traced_shadows(s, light)
+    assert np.array_equal(lv, ellipses.ray_traced(hv, light).reshape(-1))
+    assert np.array_equal(ShadowFractions.fit(sv, 16).fractions, ShadowFractions.fit(hv, 16).fractions)
+    mats = [((0.6, 0.5, 0.4), 0.2, 20.0, "phong")]
+    a = Transport(ht, microbrdf.from_materials(np.zeros(h.shape, np.int32), mats)).run(
+        light, view, bounces=3, light_visibility=lv.reshape(h.shape))
+    b = Transport(st, microbrdf.from_materials(s.material, mats)).run(light, view, bounces=3, light_visibility=lv)
+    assert np.allclose(a.total.reshape(-1, 3), b.total.reshape(-1, 3), rtol=1e-5, atol=1e-6)
+    assert a.indirect.max() > 0.01  # the bounces carry light
+
+
 def test_vertex_table_merges_periodic_twins_and_has_smooth_normals():
     h = bumpy()
     s = surface.vertex_surface(hf_tile(h))
@@ -89,13 +143,13 @@ def test_vertex_table_merges_periodic_twins_and_has_smooth_normals():
 def test_refinement_splits_long_edges_without_cracks():
     m, _ = surface.prepare_mesh(hf_tile(bumpy(8)))
     r = surface.refine(m, 0.05)
-    e = surface._edge_lengths(r.vertices, r.faces)
+    e = edge_lengths(r.vertices, r.faces)
     assert e.max() <= 0.05 + 1e-12
     assert np.isclose(vectors.face_areas(r.vertices, r.faces).sum(), vectors.face_areas(m.vertices, m.faces).sum(),
                       rtol=0.02)
     # No T-junctions: open edges only at the tile border, and they still match (prepare_mesh passes).
     surface.prepare_mesh(r)
-    inner = surface._open_edges(r.faces)
+    inner = boundary_edges(r.faces)
     xy = r.vertices[inner][..., :2]
     border = np.any(np.all(np.isclose(xy, xy.min(axis=(0, 1))) | np.isclose(xy, xy.max(axis=(0, 1))), axis=1), axis=1)
     assert border.all()

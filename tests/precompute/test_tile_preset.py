@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from precompute import tilefiles as meshio, presets
+from precompute import bake, bundle, presets, tilefiles
 from precompute.core.errors import InputError, PresetError
 
 BASE = """
@@ -28,7 +28,7 @@ def weave_mesh():
 
 
 def write(tmp_path, mesh, text, name="tile.ply"):
-    meshio.write_ply(tmp_path / name, mesh)
+    tilefiles.write_ply(tmp_path / name, mesh)
     p = tmp_path / "my.toml"
     p.write_text(text)
     return p
@@ -63,7 +63,7 @@ def test_digest_follows_the_file_bytes_not_its_path(tmp_path, weave_mesh):
     moved[0, 2] += 0.01
     from dataclasses import replace
 
-    meshio.write_ply(b / "tile.ply", replace(weave_mesh, vertices=moved))
+    tilefiles.write_ply(b / "tile.ply", replace(weave_mesh, vertices=moved))
     assert presets.load(pa).digest() != presets.load(pb).digest()
 
 
@@ -89,8 +89,6 @@ def test_too_few_materials_for_the_faces(tmp_path, weave_mesh):
 
 
 def test_bake_a_tile_preset(tmp_path, weave_mesh):
-    from precompute import bundle, bake as pipeline
-
     text = BASE.format(file="tile.ply", extra="") + """
 [bake]
 directions = 16
@@ -102,7 +100,7 @@ btf_lights = 4
 btf_resolution = 8
 """
     p = write(tmp_path, weave_mesh, text)
-    out = pipeline.bake_preset(p, tmp_path / "my.loom")
+    out = bake.bake_preset(p, tmp_path / "my.loom")
     b = bundle.open(out)
     assert b.brdf.values.shape == (4, 4, 3) and b.btf.images.shape == (4, 4, 8, 8, 4)
     # The two materials differ (weft is blue): the BTF is not grey.

@@ -5,15 +5,16 @@ import pytest
 
 from precompute import directions, visibility
 from precompute.core import microbrdf
+from precompute.core.errors import InputError
 from precompute.measure import pathtracer
+from precompute.measure.pathtracer_adapters import HeightfieldPaths, MeshPaths
 from precompute.visibility.shadows import ellipses as shadows
-from precompute.transport import Transport, heightfield_lookup
-
-
-def bumpy(n=24, amp=0.15):
-    x = (np.arange(n) + 0.5) / n
-    xx, yy = np.meshgrid(x, x)
-    return amp * np.sin(2 * np.pi * xx) * np.sin(2 * np.pi * yy)
+from precompute.transport import Transport, heightfield_lookup, surface_lookup, table_from_taps
+from precompute.visibility import mesh as meshvis
+from precompute.visibility.shadows.lights import ray_traced_shadows
+from precompute import surfaces as surface
+from precompute.geometry.tile import MeshTile
+from tests.precompute.tiles import bumpy
 
 
 LIGHT = np.array([0.5, 0.2, 0.8]) / np.linalg.norm([0.5, 0.2, 0.8])
@@ -35,6 +36,7 @@ def test_flat_plane_direct_is_lambert_and_nothing_scatters():
     assert np.all(res.indirect == 0)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("specular", [0.0, 0.3])
 def test_dependent_tests_match_the_path_tracer(specular):
     """Each bounce of the dependent-test transport equals the Monte Carlo
@@ -44,7 +46,7 @@ def test_dependent_tests_match_the_path_tracer(specular):
     albedo = (0.8, 0.5, 0.2) if specular == 0 else (0.6, 0.4, 0.2)
     b = microbrdf.uniform(h.shape, albedo=albedo, specular=specular, exponent=4.0)
     res = mdt(h, b, 1024 if specular == 0 else 512, 3)
-    ref = pathtracer.render(h, (1.0, 1.0), b, LIGHT, VIEW, bounces=3, samples=384, seed=11)
+    ref = pathtracer.render(HeightfieldPaths(h, (1.0, 1.0), b), LIGHT, VIEW, bounces=3, samples=384, seed=11)
     # Direct light: both exact and identical.
     assert np.allclose(res.direct, ref.orders[0], rtol=1e-4, atol=1e-7)
     texels = h.size
@@ -60,6 +62,7 @@ def test_dependent_tests_match_the_path_tracer(specular):
         assert np.sqrt((resid ** 2).mean()) < 1.6 * noise + 0.05 * want.mean()
 
 
+@pytest.mark.slow
 def test_furnace_conserves_energy():
     """Albedo 1, uniform environment of radiance 1, no sun: with enough
     bounces every texel sends radiance 1 — never more — and the series
@@ -75,8 +78,8 @@ def test_furnace_conserves_energy():
     partial = np.cumsum([res.direct.mean()] + [x.mean() for x in res.bounces])
     assert np.all(np.diff(partial) >= 0)
     # The path tracer's furnace agrees.
-    ref = pathtracer.render(h, (1.0, 1.0), b, LIGHT, VIEW, bounces=12, samples=64, irradiance=0.0,
-                            environment=(1.0, 1.0, 1.0), texels=np.arange(0, h.size, 7), seed=2)
+    ref = pathtracer.render(HeightfieldPaths(h, (1.0, 1.0), b), LIGHT, VIEW, bounces=12, samples=64,
+                            irradiance=0.0, environment=(1.0, 1.0, 1.0), points=np.arange(0, h.size, 7), seed=2)
     sel = np.arange(0, h.size, 7)
     est = ref.total.reshape(-1, 3)[sel].mean()
     assert abs(est - 1.0) < 0.02
@@ -107,12 +110,6 @@ def test_several_views_share_one_transport():
 
 # ---------------------------------------------------------------- mesh tiles (chapter 7)
 
-from precompute.measure import mesh_pathtracer
-from precompute.visibility import mesh as meshvis
-from precompute import surfaces as surface  # noqa: E402
-from precompute.geometry.tile import MeshTile  # noqa: E402
-from precompute.transport import table_from_taps  # noqa: E402
-
 
 def mesh_tile(h):
     v, f = visibility.heightfield_mesh(h, (1.0, 1.0), True)
@@ -121,12 +118,13 @@ def mesh_tile(h):
 
 def mesh_transport(s, materials, n_dirs, bounces, light=LIGHT, view=VIEW, environment=None, irradiance=1.0):
     vis = meshvis.surface_visibility(s, directions.sphere(n_dirs))
-    tr = Transport(meshvis.surface_lookup(s, vis), microbrdf.from_materials(s.material, materials))
-    lv = meshvis.ray_traced_shadows(s, light)
+    tr = Transport(surface_lookup(s, vis), microbrdf.from_materials(s.material, materials))
+    lv = ray_traced_shadows(s, light)
     return tr.run(light, view, bounces=bounces, light_visibility=lv, environment=environment,
                   irradiance=irradiance)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("kind,specular", [("vertices", 0.0), ("atlas", 0.0), ("vertices", 0.3)])
 def test_mesh_dependent_tests_match_the_mesh_path_tracer(kind, specular):
     h = bumpy(24)
@@ -136,7 +134,7 @@ def test_mesh_dependent_tests_match_the_mesh_path_tracer(kind, specular):
     res = mesh_transport(s, mats, 1024 if specular == 0 else 512, 3)
     assert res.direct.shape == tuple(s.shape) + (3,)
     pts = np.flatnonzero(s.valid)[::2]
-    ref = mesh_pathtracer.render(s, mats, LIGHT, VIEW, bounces=3, samples=128, points=pts, seed=5)
+    ref = pathtracer.render(MeshPaths(s, mats), LIGHT, VIEW, bounces=3, samples=128, points=pts, seed=5)
     flat = lambda a: a.reshape(-1, 3)[pts]  # noqa: E731
     assert np.allclose(flat(res.direct), flat(ref.orders[0]), rtol=1e-4, atol=1e-7)
     for k in (1, 2, 3):
@@ -146,6 +144,7 @@ def test_mesh_dependent_tests_match_the_mesh_path_tracer(kind, specular):
         assert np.all(np.abs(got - want) <= 4 * se + 0.04 * want), (k, got, want, se)
 
 
+@pytest.mark.slow
 def test_atlas_and_vertex_table_agree_on_a_smooth_tile():
     h = bumpy(32, amp=0.12)
     m = mesh_tile(h)
@@ -214,7 +213,47 @@ def test_generic_taps_reproduce_the_heightfield_table():
     )
     assert np.array_equal(a.targets, b.targets) and np.array_equal(a.taps, b.taps)
     assert np.allclose(a.tap_weights, b.tap_weights, atol=1e-6)
-    with pytest.raises(Exception):
+    with pytest.raises(InputError, match=r"taps must be \(M,k\) for the \d+ active pairs"):
         table_from_taps(directions=a.directions, normals=a.normals, weights=a.weights, cosines=a.cosines,
                         escaped=a.escaped, active=(~a.escaped) & (a.weights > 0), taps=a.taps[:5],
                         tap_weights=a.tap_weights[:5], nearest=a.nearest[:5], shape=a.shape)
+
+
+def test_a_batch_of_lights_runs_the_same_sums_as_one_light():
+    """Transport.run_many (stacked lights, bounces summed) equals Transport.run per light and view."""
+    s = surface.vertex_surface(mesh_tile(bumpy(12)))
+    vis = meshvis.surface_visibility(s, directions.sphere(64))
+    brdf = microbrdf.from_materials(s.material, [((0.6, 0.5, 0.4), 0.2, 12.0, "phong")])
+    tr = Transport(surface_lookup(s, vis), brdf, areas=s.area)
+    lights = directions.hemisphere(3).vectors
+    views = [VIEW, (0.0, 0.0, 1.0)]
+    shade = np.stack([ray_traced_shadows(s, l) for l in lights])
+    scale = np.array([1.0, 0.9, 0.8])
+    many = tr.run_many(lights, views, bounces=3, light_visibility=shade, irradiance_scale=scale)
+    assert many.indirect.shape == (2, 3) + tuple(s.shape) + (3,)
+    assert many.sample_radiance.shape == tuple(s.shape) + (3, 3)
+    for i, l in enumerate(lights):
+        for j, v in enumerate(views):
+            one = tr.run(l, v, bounces=3, light_visibility=shade[i] * scale[i])
+            facing = s.normals @ np.asarray(v) / np.linalg.norm(v) > 0  # run sends nothing from the others
+            assert np.allclose(many.indirect[j, i][facing], one.indirect[facing], rtol=1e-4, atol=1e-7)
+
+
+def test_gathers_with_sample_areas_receive_no_more_than_is_sent():
+    """With areas, conserve_factor scales a gather down to the flux the samples send, never up."""
+    s = surface.vertex_surface(mesh_tile(bumpy(12, amp=0.3)))
+    vis = meshvis.surface_visibility(s, directions.sphere(32))
+    table = surface_lookup(s, vis)
+    brdf = microbrdf.from_materials(s.material, [((0.8, 0.8, 0.8), 0.0, 1.0, "phong")])
+    tr = Transport(table, brdf, areas=s.area)
+    y = np.random.default_rng(0).random((len(table.targets), 6)).astype(np.float32) ** 4  # a few bright entries
+    area = np.asarray(s.area, np.float64).reshape(-1)
+    hitw = np.bincount(table.pair_texel, weights=table.pair_weights, minlength=table.n_texels)
+    sent = (area * hitw) @ tr.sample_mean(y)
+    for lookup, z in (("primary", table.primary(y)), ("secondary", table.secondary(y))):
+        f = tr.conserve_factor(y, lookup)
+        got = area[table.pair_texel] @ z
+        assert f.shape == (6,) and np.all((f > 0) & (f <= 1))
+        assert np.all(f * got <= sent * (1 + 1e-4))
+        assert np.allclose(f, np.minimum(1.0, sent / got), rtol=1e-4)
+    assert np.all(Transport(table, brdf).conserve_factor(y, "primary") == 1)

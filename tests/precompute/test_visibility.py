@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from precompute import directions, visibility
+from precompute.visibility import trace
 from precompute.visibility.shadows import ellipses as shadows
 from precompute.core.errors import InputError
 from precompute.core.raycast import TileScene
@@ -167,3 +168,43 @@ def test_single_direction_tracing_agrees_with_per_ray_tracing():
             assert np.array_equal(hit, ref.hit)
             assert np.allclose(dist[hit], ref.distance[ref.hit], rtol=1e-4, atol=1e-5)
             assert np.allclose(xy, ref.position[ref.hit, :2], atol=1e-4)
+
+
+@pytest.mark.parametrize("periodic", [True, False])
+def test_one_trace_records_uv_and_faces_of_the_same_rays(periodic, monkeypatch):
+    """Heightfield (uv) and mesh (face) records of trace_visibility see the same hits; tasks do not matter."""
+    n = 16
+    x, y = grid(n)
+    h = 0.2 * np.sin(2 * np.pi * x) * np.cos(4 * np.pi * y)
+    ext = np.array([1.0, 1.5])
+    normals = visibility.heightfield_normals(h, ext, periodic).reshape(-1, 3)
+    o = visibility.ray_origins(h, ext, normals.reshape(n, n, 3)).reshape(-1, 3)
+    verts, faces = visibility.heightfield_mesh(h, ext, periodic)
+    scene = visibility.heightfield_scene(h, ext, periodic)
+    d = directions.sphere(40).vectors
+    traced = d @ normals.T > 0
+    blocked = np.full((n * n, 2), 7.0, np.float32)
+    uv = trace.trace_visibility(scene, o, d, traced, record="uv", extent=ext, wrap=periodic, blocked_uv=blocked)
+    monkeypatch.setattr(trace, "RAYS_PER_TASK", 300)  # several directions per task, some alone
+    runs = [trace.trace_visibility(scene, o, d, traced, record="face", threads=t) for t in (1, 2)]
+    for name in ("escaped", "distance", "face", "barycentric"):
+        assert np.array_equal(getattr(runs[0], name), getattr(runs[1], name)), name
+    got = runs[0]
+    assert np.array_equal(got.escaped, uv.escaped)
+    assert not got.escaped[~traced].any() and (got.face[~traced] == -1).all() and (got.distance[~traced] == 0).all()
+    assert (uv.hit_uv[~traced] == 7.0).all()
+    hit = traced & ~got.escaped
+    assert hit.any() and (got.face[hit] >= 0).all()
+    # The face record's hit points are the uv record's hit UVs.
+    f = faces[got.face[hit]]
+    b = got.barycentric[hit].astype(np.float64)
+    p = (1 - b[:, :1] - b[:, 1:]) * verts[f[:, 0]] + b[:, :1] * verts[f[:, 1]] + b[:, 1:] * verts[f[:, 2]]
+    puv = p[:, :2] / ext
+    if periodic:
+        puv = np.mod(puv, 1.0)
+    diff = np.abs(puv - uv.hit_uv[hit])
+    diff = np.minimum(diff, 1.0 - diff) if periodic else diff
+    assert diff.max() < 1e-4
+    assert np.allclose(got.distance[hit], uv.distance[hit], rtol=1e-4, atol=1e-5)
+    with pytest.raises(InputError, match="record"):
+        trace.trace_visibility(scene, o, d, traced, record="texels")

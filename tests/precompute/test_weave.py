@@ -10,7 +10,9 @@ from precompute.geometry.checks import is_watertight_modulo_period, periodicity_
 from precompute.geometry.patterns import pattern_from_spec
 from precompute.geometry.tile import ClothTile
 from precompute.geometry.weave import WeaveSpec, build_weave
-from precompute.geometry.yarn import YarnSpec, bezier_eval, cloth_mesh, polyline_curve
+from precompute.geometry.bezier import bezier_eval, polyline_curve
+from precompute.geometry.tube import cloth_mesh
+from precompute.geometry.yarn import YarnSpec
 
 PATTERNS = ["plain", "twill 2/1", "satin 5", "basket 2", [[1, 1, 0], [0, 1, 1]]]
 
@@ -44,6 +46,7 @@ def test_one_repeat_periodic_yarns(pattern):
     assert yarn_separation(tile) >= -1e-6 * tile.period.max()
 
 
+@pytest.mark.slow
 def test_separation_independent_check():
     """Dense brute-force distances between every warp and weft centreline (and periodic copies)."""
     spec = WeaveSpec(pattern="twill 2/2", crimp=0.4)

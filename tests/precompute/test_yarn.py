@@ -8,7 +8,10 @@ import pytest
 from precompute.core.errors import InputError
 from precompute.geometry.checks import is_watertight_modulo_period, periodicity_error, weld_modulo_period
 from precompute.geometry.tile import ClothTile, Strand
-from precompute.geometry.yarn import YarnSpec, bezier_points, cloth_mesh, frames, ply_radius, polyline_curve, sweep, tube_mesh
+from precompute.geometry.bezier import bezier_points, polyline_curve
+from precompute.geometry.frames import frames
+from precompute.geometry.tube import cloth_mesh, tube_mesh
+from precompute.geometry.yarn import YarnSpec, ply_radius, sweep
 from precompute.core.schema import record_problems
 
 L = 4.0

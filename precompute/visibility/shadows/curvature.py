@@ -34,6 +34,7 @@ import numpy as np
 
 from ...core.errors import InputError
 from ...core.progress import Progress, report
+from ... import directions as dirmod
 from .ellipses import ShadowEllipses, fit_ellipses, upper_directions
 
 
@@ -112,8 +113,6 @@ def importance_weights(vis, kappa, direction_set=None) -> tuple[np.ndarray, floa
     """
     dset = direction_set or vis.direction_set
     if dset is None:
-        from ... import directions as dirmod
-
         dset = dirmod.from_vectors(vis.directions)
     n = len(vis.directions)
     rows, cols = vis.shape
@@ -132,8 +131,24 @@ def importance_weights(vis, kappa, direction_set=None) -> tuple[np.ndarray, floa
     return w.T.reshape(n, rows, cols), folded
 
 
-def _ellipse_params(vis, kappa, up, lit) -> np.ndarray:
-    """Ellipse parameters (T,6) fitted on the bent directions of the upper set."""
+def bent_ellipse_params(vis, kappa, up, lit) -> np.ndarray:
+    """Shadow ellipses fitted on the directions of the upper set bent by ``kappa``.
+
+    Parameters
+    ----------
+    vis : HeightfieldVisibility
+    kappa : (2,) float
+        Curvatures (κ_x, κ_y) in 1/scene unit.
+    up : (K,) int
+        Indices of the upper directions (:func:`~.ellipses.upper_directions`).
+    lit : (T,K) bool
+        Whether direction k is unshadowed at texel t.
+
+    Returns
+    -------
+    (T,6) float64
+        c_x, c_y, a_x, a_y, r1, r2 per texel (the layout of :meth:`ShadowEllipses.as_array`).
+    """
     rows, cols = vis.shape
     if not np.any(np.asarray(kappa, dtype=np.float64)):
         pts = vis.directions[up, :2]  # flat base: the shared directions, as shadows.ellipses
@@ -212,7 +227,7 @@ def curvature_ellipses(vis, step: float = 0.05, *, progress: Progress = None) ->
     kappas = [(0.0, 0.0), (step, 0.0), (-step, 0.0), (0.0, step), (0.0, -step)]
     fits = []
     for i, k in enumerate(kappas):
-        fits.append(_ellipse_params(vis, k, up, lit))
+        fits.append(bent_ellipse_params(vis, k, up, lit))
         report(progress, (i + 1) / len(kappas), f"curvature ellipses {i + 1}/5")
     p0 = fits[0]
     fits = [p0] + [_align(p0, p) for p in fits[1:]]

@@ -5,7 +5,9 @@ Two representations, both derived from the visibility textures S_i:
 (a) **Interpolated visibility**: for a light direction l, the three set
     directions enclosing l on the direction triangulation and their
     barycentric weights; the visibility factor is the weighted fraction of
-    those rays that escaped — smooth in l, between 0 and 1.
+    those rays that escaped — smooth in l, between 0 and 1. The blend and
+    the exact one-ray shadows are those of every surface kind
+    (:mod:`.lights`); a heightfield blends over the upper hemisphere only.
 (b) **Shadow ellipses**: per texel, the unshadowed directions of the upper
     hemisphere projected into the tangent plane of the base surface (drop
     z) are enclosed by an ellipse (centre c, unit major axis a, radii r1
@@ -34,6 +36,8 @@ import numpy as np
 
 from ...core.errors import InputError
 from ...core.progress import Progress, report
+from ... import directions as dirmod
+from .lights import interpolated_escapes, ray_traced_shadows
 
 #: Radius of the ellipse of a texel that sees no sky at all (always shadowed).
 EMPTY_RADIUS = 1e-4
@@ -133,8 +137,6 @@ def shadow_directions(vis):
     dset : DirectionSet
         Hemisphere triangulation of those K directions (cached on ``vis``).
     """
-    from ... import directions as dirmod
-
     cached = vis.__dict__.get("_shadow_set")
     if cached is not None:
         return cached
@@ -175,34 +177,40 @@ def interpolated_many(vis, lights, direction_set=None) -> np.ndarray:
     up, dset = shadow_directions(vis)
     l = np.asarray(lights, dtype=np.float64)
     l = l / np.linalg.norm(l, axis=1, keepdims=True)
-    idx, w = dset.lookup(l)  # (L,3) into the upper directions
     # A ray toward the light that escaped means the texel is lit.
-    esc = vis.escaped[up]
-    out = np.einsum("lk,lkhw->lhw", w, esc[idx].astype(np.float32))
+    out = interpolated_escapes(vis.escaped[up], dset, l)
     # Lights at or below the base plane are blocked by the periodic tile.
     out[l[:, 2] <= 0] = 0.0
-    return out.astype(np.float32)
+    return out
 
 
 def ray_traced(vis, light, scene=None) -> np.ndarray:
-    """Exact shadows for one light: one real ray per texel → (H,W) float32 (1 lit, 0 shadowed)."""
-    from .. import heightfield_scene, ray_origins
+    """Exact shadows for one light: one real ray per texel → (H,W) float32 (1 lit, 0 shadowed).
 
-    l = np.asarray(light, dtype=np.float64)
-    l = l / np.linalg.norm(l)
-    if scene is None:
-        scene = heightfield_scene(vis.height, vis.extent, vis.periodic)
-    o = ray_origins(vis.height, vis.extent, vis.normals.astype(np.float64)).reshape(-1, 3)
-    hit, _, _ = scene.trace_direction(o.astype(np.float32), l)
-    facing = (vis.normals.reshape(-1, 3) @ l) > 0
-    return (~hit & facing).reshape(vis.shape).astype(np.float32)
+    :func:`~.lights.ray_traced_shadows` of the heightfield's surface
+    (``scene``: a prebuilt :func:`~precompute.visibility.heightfield_scene`).
+    """
+    return ray_traced_shadows(vis.surface, light, scene=scene).reshape(vis.shape)
 
 
 # ---------------------------------------------------------------- ellipses
-def _fit_init(points, lit):
-    """Covariance ellipse of the lit points.
+def covariance_ellipse(points, lit):
+    """Covariance ellipse of the lit points: the start of the fit in :func:`fit_ellipses`.
 
-    points (T,K,2) or (K,2); lit (T,K) bool → center (T,2), axis (T,2), radii (T,2).
+    Parameters
+    ----------
+    points : (K,2) or (T,K,2) float
+        Projected directions (shared, or per texel).
+    lit : (T,K) bool
+        Whether direction k is unshadowed at texel t.
+
+    Returns
+    -------
+    center, axis, radii : (T,2) float64
+        Mean of the lit points, unit major axis, radii of the uniformly filled
+        ellipse with the same covariance.
+    count : (T,) float64
+        Number of lit directions.
     """
     w = lit.astype(np.float64)
     cnt = w.sum(axis=1)
@@ -299,7 +307,7 @@ def fit_ellipses(
     points = np.asarray(points, dtype=np.float64)
     lit = np.asarray(lit, dtype=bool)
     t, k = lit.shape
-    center, axis, radii, cnt = _fit_init(points, lit)
+    center, axis, radii, cnt = covariance_ellipse(points, lit)
     if points.ndim == 2:
         dx = points[None, :, 0] - center[:, None, 0]
         dy = points[None, :, 1] - center[:, None, 1]
@@ -406,8 +414,6 @@ def agreement(vis, ell: ShadowEllipses, lights: Optional[np.ndarray] = None, dir
     -------
     Agreement
     """
-    from ... import directions as dirmod
-
     if lights is None:
         lights = dirmod.hemisphere(256, method="hammersley").vectors
         lights = lights[lights[:, 2] > np.sin(np.radians(5.0))]

@@ -1,0 +1,1 @@
+"""Panels and menus: the "Loomlight" panels, Add > Loomlight Cloth Tile, the Image menu entry."""
