@@ -34,7 +34,7 @@ from ..data.job_presets import (job_preset, portable_source, preset_path, save_s
 from ..nodes.materials import refresh_materials
 from .jobs import Job, JobOperatorMixin
 
-#: Custom property of a tile object: the directory name (``NAME.loom``) of the bundle it was baked into.
+#: Custom property of a tile object naming the bundle it was baked into (:func:`bundle_tag`).
 TILE_BUNDLE_KEY = "loomlight_bundle"
 #: Prefix of a job's temporary folder (a ``preset_file`` in one is gone after the bake).
 JOB_PREFIX = "loomlight-job-"
@@ -56,9 +56,19 @@ def preset_bake_job(title: str, preset: Path, out: Path, *, force: bool, workdir
     return Job(title=title, cli_args=cli, run_inline=run_inline, workdir=workdir, output=out)
 
 
-def tile_object_of(bundle_path: Path):
-    """The object tagged as the tile baked into ``bundle_path`` (:data:`TILE_BUNDLE_KEY`), or None."""
-    return next((o for o in bpy.data.objects if o.get(TILE_BUNDLE_KEY) == Path(bundle_path).name), None)
+def bundle_tag(b) -> str:
+    """What a tile object's :data:`TILE_BUNDLE_KEY` holds for bundle ``b``: ``"NAME.loom/<preset name>"``.
+
+    The folder name survives a move of the bundle, the preset name (the
+    tile object's name when it was baked) tells bundles of one folder name apart.
+    """
+    return f"{b.path.name}/{b.manifest.get('provenance', {}).get('preset', '')}"
+
+
+def tile_object_of(b):
+    """The object tagged as the tile baked into bundle ``b`` (:func:`bundle_tag`), or None."""
+    tag = bundle_tag(b)
+    return next((o for o in bpy.data.objects if o.get(TILE_BUNDLE_KEY) == tag), None)
 
 
 def rebake_preset(b, workdir: Path) -> Path:
@@ -137,15 +147,24 @@ class SceneBakeMixin(JobOperatorMixin):
         self.tile = tile
         return job
 
+    def tag_tile(self, b) -> None:
+        """Tag the baked tile object with bundle ``b`` (:func:`bundle_tag`), so rebake finds it by tag."""
+        if self.tile is None:
+            return
+        try:
+            self.tile[TILE_BUNDLE_KEY] = bundle_tag(b)
+        except ReferenceError:  # deleted while the worker baked: nothing to tag
+            pass
+
     def job_done(self, context, job) -> None:
         scene = context.scene
         scene.loomlight.bundle_path = stored(job.output)
         if self.source_files:
             save_source(job.output, self.source_files)
-        if self.tile is not None:
-            self.tile[TILE_BUNDLE_KEY] = job.output.name
         try:
-            count = refresh_materials(bundlemod.open(job.output), scene)
+            b = bundlemod.open(job.output)
+            self.tag_tile(b)
+            count = refresh_materials(b, scene)
         except LoomlightError as ex:
             self.report({'WARNING'}, f"baked {job.output.name}, but its materials could not be refreshed: {ex}")
             return
@@ -183,7 +202,7 @@ class LOOMLIGHT_OT_rebake(SceneBakeMixin, bpy.types.Operator):
         if not s.bundle_path:
             raise InputError("load or bake a bundle first")
         b = open_bundle(s.bundle_path)
-        tile = tile_object_of(b.path)
+        tile = tile_object_of(b)
         if tile is not None:
             # Baked from this tile object: bake it again as it is now.
             return self.keep_source(bake_job(s, b.path, force=True, tile=tile), tile)

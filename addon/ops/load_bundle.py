@@ -16,7 +16,7 @@ from ...precompute.core.errors import LoomlightError
 from ..data.bundles import absolute, stored
 from ..data.relocate import relocate_missing, relocate_to
 from ..data.settings import path_property
-from ..nodes.materials import refresh_materials
+from ..nodes.materials import check_heightfield_bundle, material_kind, refresh_materials
 from .safety import guarded
 
 
@@ -46,6 +46,11 @@ class LOOMLIGHT_OT_load_bundle(bpy.types.Operator):
                 path = path.parent
             b = bundlemod.open(path)
             b.verify()
+            # Every map its material samples, read in full: a broken bundle is never stored in the scene.
+            if material_kind(b) == 'BTF':
+                b.btf  # noqa: B018 - reads and checks the BTF
+            else:
+                check_heightfield_bundle(b)
             moved = relocate_to(b)  # a moved bundle loaded from its new place: repair in place
             # Materials of this bundle are refreshed first: if that fails, the bundle stays unloaded.
             count = refresh_materials(b, context.scene)

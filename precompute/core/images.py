@@ -102,6 +102,8 @@ def write_image(
         spec.attribute(k, v)
     with replacing(path) as tmp:
         _write_spec(oiio, str(tmp), path, spec, data)
+        if path.lower().endswith(".png"):
+            check_written(tmp, path)  # OpenImageIO reports a PNG cut short by a full disk as written
 
 
 def _write_spec(oiio, tmp: str, shown: str, spec, data: np.ndarray) -> None:

@@ -125,12 +125,14 @@ class BakeSettings(Record):
     direction_method: str = param("fibonacci", kind="choice", choices=("fibonacci", "hammersley"),
                                   doc="direction set construction")
     bounces: int = param(2, kind="integer", lo=0, hi=MAX_BOUNCES, doc="indirect bounces")
-    environment: tuple = param((0.0, 0.0, 0.0), kind="rgb", lo=0.0, doc="radiance of escaped rays, RGB")
+    environment: tuple = param((0.0, 0.0, 0.0), kind="rgb", lo=0.0, hi=MAX_COORDINATE,
+                               doc="radiance of escaped rays, RGB")
     lights: tuple = param(((0.5, 0.3, 0.81),), kind="directions", doc="light directions (z > 0)")
     view: tuple = param((0.0, 0.0, 1.0), kind="direction", doc="view direction (z > 0)")
     brdf_lights: int = param(16, kind="integer", lo=1, hi=MAX_DIRECTIONS, doc="BRDF table light directions")
     brdf_views: int = param(16, kind="integer", lo=1, hi=MAX_DIRECTIONS, doc="BRDF table view directions")
-    curvature_step: float = param(0.05, kind="number", lo=0.0, lo_open=True, doc="curvature of the five-ellipse model")
+    curvature_step: float = param(0.05, kind="number", lo=0.0, lo_open=True, hi=MAX_COORDINATE,
+                                  doc="curvature of the five-ellipse model")
     seed: int = param(0, kind="integer", lo=0, doc="random seed")
     btf_views: int = param(40, kind="integer", lo=1, hi=MAX_DIRECTIONS, doc="BTF view directions (mesh presets)")
     btf_lights: int = param(40, kind="integer", lo=1, hi=MAX_DIRECTIONS, doc="BTF light directions (mesh presets)")

@@ -64,7 +64,7 @@ def test_datablock_bake_writes_preset_and_flipped_heights(fake_pipeline, tmp_pat
     assert (out / "bundle.json").exists()
     (call,) = fake_pipeline.calls
     preset = call["preset"]
-    assert preset["schema"] == 1 and preset["name"] == "heightfield"
+    assert preset["schema"] == 1 and preset["name"] == "ramp"  # named after the image
     hf = preset["heightfield"]
     assert hf["generator"] == "image"
     assert hf["resolution"] == [8, 16]  # rows, columns

@@ -180,10 +180,10 @@ BAD_BUNDLES = {
     "normals-file-outside": (set_in("products", "normals", "file", value="../normals.exr"), "normals"),
     "ellipse-files-a-string": (set_in("products", "shadow_ellipses", "files", value="ellipse_0.exr"),
                                "shadow_ellipses"),
+    "scatter-centres-empty": (set_in("products", "scatter_regions", "centres", value=[]), "scatter_regions"),
+    # -- the files themselves, and the manifest against them
     "normals-shape-wrong": (set_in("files", "normals.exr", "shape", value=[8, 8, 3]), "normals.exr"),
     "normals-one-channel": (set_in("files", "normals.exr", "shape", value=[16, 16, 1]), "normals.exr"),
-    "scatter-centres-empty": (set_in("products", "scatter_regions", "centres", value=[]), "scatter_regions"),
-    # -- the files themselves
     "no-normals-product": (delete_in("products", "normals"), "normals"),
     "normals-missing": (unlink("normals.exr"), "normals.exr"),
     "normals-truncated": (truncate("normals.exr"), "normals.exr"),
@@ -192,7 +192,11 @@ BAD_BUNDLES = {
     "material-wrong-image": (replace_with("material.exr", "visibility.exr"), "material.exr"),
     "lobe-wrong-image": (replace_with("material_lobe.exr", "normals.exr"), "material_lobe.exr"),
 }
-MANIFEST_CASES = list(BAD_BUNDLES)[:list(BAD_BUNDLES).index("no-normals-product")]
+#: Cases ``bundle.open`` refuses (the manifest alone); the others need a file read.
+MANIFEST_CASES = list(BAD_BUNDLES)[:list(BAD_BUNDLES).index("normals-shape-wrong")]
+#: Every bundle reader goes through ``bundle.open``: the other operators get a sample of each kind.
+SAMPLE = ["no-manifest", "truncated-manifest", "wrong-schema", "products-a-list", "normals-file-outside",
+          "ellipse-files-a-string"]
 
 
 def bad_bundle(tiny_bundle, tmp_path, case) -> tuple[Path, str]:
@@ -215,17 +219,17 @@ def test_load_bundle_refuses_a_bad_bundle(cloth_scene, tiny_bundle, tmp_path, re
     assert bpy.context.scene.loomlight.bundle_path == str(cloth_scene)  # the broken path is never stored
 
 
-@pytest.mark.parametrize("kind", ["AUTO", "BRDF"])
-@pytest.mark.parametrize("case", BAD_BUNDLES)
-def test_apply_material_refuses_a_bad_bundle(cloth_scene, tiny_bundle, tmp_path, results, case, kind):
+@pytest.mark.parametrize("kind, case", [
+    *(("AUTO", case) for case in SAMPLE + list(BAD_BUNDLES)[len(MANIFEST_CASES):]),
+    *(("BRDF", case) for case in SAMPLE[::2]),  # the BRDF level reads no heightfield maps
+])
+def test_apply_material_refuses_a_bad_bundle(cloth_scene, tiny_bundle, tmp_path, results, kind, case):
     path, what = bad_bundle(tiny_bundle, tmp_path, case)
-    if kind == 'BRDF' and case not in MANIFEST_CASES:
-        pytest.skip("the BRDF level reads the brdf files only")
     bpy.context.scene.loomlight.bundle_path = str(path)
     assert_names(fails(results, "apply_material", kind=kind), path, what)
 
 
-@pytest.mark.parametrize("case", MANIFEST_CASES)
+@pytest.mark.parametrize("case", SAMPLE)
 def test_rebake_refuses_a_bad_bundle(cloth_scene, tiny_bundle, tmp_path, results, case):
     path, what = bad_bundle(tiny_bundle, tmp_path, case)
     bpy.context.scene.loomlight.bundle_path = str(path)
@@ -387,8 +391,7 @@ class LOOMLIGHT_OT_test_fails_midway(bpy.types.Operator):
     mode: bpy.props.StringProperty()
 
     def execute(self, context):
-        mat = bpy.data.materials.new("half-made")
-        mat.use_nodes = True
+        bpy.data.materials.new("half-made")
         bpy.data.node_groups.new("half-made group", "ShaderNodeTree")
         bpy.data.images.new("half-made image", 4, 4)
         bpy.data.objects.new("half-made object", bpy.data.meshes.new("half-made mesh"))
@@ -418,7 +421,7 @@ def fails_midway(source_addon):
     ("bundle", "/x/broken.loom: bundle.json lacks 'tile' second line"),
     ("bug", "Fails Midway failed: KeyError: 'missing key' (a bug: the console has the details)"),
     ("report", "reported by the operator"),
-])
+], ids=["bundle-error", "bug", "reported"])
 def test_the_guard_takes_back_what_a_failing_operator_did(cloth_scene, fails_midway, capfd, mode, expected):
     before = file_state()
     with pytest.raises(RuntimeError) as info:

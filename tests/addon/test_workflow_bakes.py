@@ -83,6 +83,7 @@ def test_rebake_falls_back_to_the_bundled_preset(source_addon, tmp_path):
     """A bundle without a stored source whose preset file is gone rebakes its bundled preset by name."""
     from loomlight.addon.ops import bake
     from loomlight.precompute import bundle as bundlemod
+    from loomlight.precompute.core.errors import InputError
 
     out = _cloth.bake_tiny(tmp_path)
     b = bundlemod.open(out)
@@ -92,7 +93,7 @@ def test_rebake_falls_back_to_the_bundled_preset(source_addon, tmp_path):
     workdir.mkdir()
     assert bake.rebake_preset(b, workdir).name == "vgroove.toml"
     b.manifest["provenance"]["preset"] = "no-such-preset"
-    with pytest.raises(Exception, match="bake it again from a preset"):
+    with pytest.raises(InputError, match="bake it again from a preset"):
         bake.rebake_preset(b, workdir)
 
 
@@ -246,6 +247,14 @@ def test_apply_to_a_mesh_without_uvs_warns(source_addon, tmp_path, capfd):
     assert bpy.ops.loomlight.apply_material() == {'FINISHED'}
     out = capfd.readouterr()
     assert "UV" in out.out + out.err and "Cloth" in out.out + out.err
+    bpy.ops.curve.primitive_bezier_curve_add()
+    curve = bpy.context.view_layer.objects.active
+    curve.name = "Hem"
+    select_only(curve)
+    capfd.readouterr()
+    bpy.ops.loomlight.apply_material()
+    out = capfd.readouterr()
+    assert "UV" in out.out + out.err and "Hem" in out.out + out.err, "a curve has no UV map to tile along"
 
 
 def test_remove_material_from_object_linked_slots(source_addon, tmp_path):
@@ -309,3 +318,28 @@ def test_key_light_follows_visibility(source_addon, tmp_path):
     assert bpy.ops.loomlight.apply_material() == {'FINISHED'}
     assert obj.active_material.loomlight.key_light == "Dim Sun"
     assert light_drivers.key_light_problem(obj.active_material, scene) is None
+
+
+def test_every_panel_count_reaches_the_job_preset(source_addon, tmp_path):
+    """No bake count on the panel is ignored: each one changes the preset the job bakes."""
+    from loomlight.addon.data import job_presets, settings
+
+    s = bpy.context.scene.loomlight
+    s.preset_file = str(_cloth.write_tiny_preset(tmp_path))
+    s.use_preset_settings = False
+
+    def baked(workdir_name):
+        workdir = tmp_path / workdir_name
+        workdir.mkdir()
+        return tomllib.loads(job_presets.job_preset(s, job_presets.preset_path(s), workdir).read_text())
+
+    before = baked("before")
+    for prop, *_ in settings.BAKE_COUNTS:
+        setattr(s, prop, getattr(s, prop) + 1)
+    after = baked("after")
+    for prop, *_ in settings.BAKE_COUNTS:
+        if prop == "resolution":
+            assert after["heightfield"]["resolution"] != before["heightfield"]["resolution"]
+        else:
+            for field in job_presets.PANEL_BAKE_FIELDS[prop]:
+                assert after["bake"][field] == before["bake"][field] + 1, prop

@@ -200,6 +200,7 @@ def test_saved_blend_does_not_hold_the_btf_pixels(btf_bundle, tmp_path):
     from loomlight.addon.data import bundle_images
 
     obj = plane(2.0)
+    name = obj.name
     bpy.ops.loomlight.load_bundle(filepath=str(btf_bundle))
     mat = apply(obj)
     assert mat.loomlight.kind == 'BTF'
@@ -213,8 +214,8 @@ def test_saved_blend_does_not_hold_the_btf_pixels(btf_bundle, tmp_path):
     small = blend.stat().st_size
     bpy.ops.wm.open_mainfile(filepath=str(blend))
     assert all(img.packed_file is None for img in bundle_images.bundle_images())
-    assert all(img.has_data or img.reload() is None for img in bundle_images.bundle_images())
-    apply(bpy.data.objects[obj.name], pack_images=True)
+    assert all(Path(bpy.path.abspath(img.filepath)).is_file() for img in bundle_images.bundle_images())
+    apply(bpy.data.objects[name], pack_images=True)
     assert all(img.packed_file is not None for img in bundle_images.bundle_images())
     bpy.ops.wm.save_as_mainfile(filepath=str(tmp_path / "packed.blend"))
     assert (tmp_path / "packed.blend").stat().st_size - small > pixels / 4, "packing is there when asked for"

@@ -189,6 +189,19 @@ def test_generator_parameters_that_overflow_heights_are_refused(tmp_path, genera
                    outputs=[out])
 
 
+@pytest.mark.parametrize("line, key", [("environment = [1e308, 1e308, 1e308]", "bake.environment"),
+                                       ("curvature_step = 1e308", "bake.curvature_step"),
+                                       ("directions = 100000000", "bake.directions")])
+def test_bake_settings_that_overflow_are_refused(tmp_path, line, key):
+    p = tmp_path / "bake.toml"
+    text = preset_text()
+    if line.startswith("directions"):
+        text = text.replace("directions = 8\n", "")
+    p.write_text(text.replace("[bake]\n", f"[bake]\n{line}\n"))
+    out = tmp_path / "bake.loom"
+    assert_refused(*run_main("bake", p, "--out", out, "--quiet"), str(p), key, outputs=[out])
+
+
 def test_tiny_and_huge_preset_extents_are_refused(tmp_path):
     for extent in ("[1e-300, 1e-300]", "[1e300, 1.0]"):
         p = tmp_path / "ext.toml"
@@ -491,7 +504,6 @@ def test_fuzzed_presets_give_a_finite_bundle_or_one_error_line(tmp_path_factory,
     p.write_text(preset_document(changes))
     out = tmp / "f.loom"
     rc, err = run_main("bake", p, "--out", out, "--quiet", "--max-memory", 2)
-    print("RC", rc, err[:150].replace("\n", " | "))
     if rc == 0:
         assert finite_bundle(out), err
     else:
@@ -560,7 +572,6 @@ def test_fuzzed_mesh_files_give_a_finite_bundle_or_one_error_line(tmp_path_facto
     out = tmp / "m.loom"
     rc, err = run_main("brdf", "--mesh", mesh, "--period", 1, 1, "--rays", 4, "--directions", 8, "--bounces", 0,
                        "--out", out, "--quiet", "--max-memory", 2)
-    print("RC", rc, err[:150].replace("\n", " | "))
     if rc == 0:
         assert finite_bundle(out), err
     else:
