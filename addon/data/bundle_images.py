@@ -13,6 +13,7 @@ external file by default, so a .blend does not carry the BTF's pixels;
 """
 
 import hashlib
+import os
 from pathlib import Path
 
 import bpy
@@ -112,13 +113,13 @@ def _packed_image(array, name: str):
 
 
 def pack(b, on: bool = True) -> int:
-    """Pack the images of bundle ``b`` into the .blend (``on``) or keep them as external files; returns how many changed.
+    """Pack the images of bundle ``b`` into the .blend (``on``) or unpack them; returns how many changed.
 
     Unpacking drops the packed copy: the images read their files again
     (a derived image falls back to its cache file when it has one).
     """
     changed = 0
-    prefix = str(b.path)
+    prefix = os.path.join(str(b.path), "")  # not the files of "NAME.loom2"
     for img in bundle_images():
         if not img.get(FILE_KEY, "").startswith(prefix) or (img.packed_file is not None) == on:
             continue

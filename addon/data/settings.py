@@ -122,7 +122,8 @@ class LoomlightSceneSettings(_Attached, bpy.types.PropertyGroup):
     key_light: PointerProperty(name="Key Light", type=bpy.types.Object, poll=_is_light,
                                description="The light of the Key Light mode (Cycles; Blender without per-light nodes)")
     use_lod: BoolProperty(name="Distance Blend", default=False,
-                          description="Blend to the BRDF-level material with the distance to the camera")
+                          description="New materials blend to the BRDF level with the distance to the camera "
+                                      "(a material keeps its own range)")
     lod_near: FloatProperty(name="Near", default=5.0, min=0.0, unit='LENGTH',
                             description="Closer than this: the full cloth material (heightfield or BTF)")
     lod_far: FloatProperty(name="Far", default=20.0, min=0.0, unit='LENGTH',

@@ -317,7 +317,10 @@ def build_btf_material(b, scene, *, name=None, interpolation='Linear', key_light
 
 
 def build_brdf_material(b, scene, *, name=None, key_light=None, uv_scale=None, fresh=False):
-    """The plain BRDF-level material of bundle ``b`` (for distant objects); parameters as :func:`build_heightfield_material`."""
+    """The plain BRDF-level material of bundle ``b`` (for distant objects).
+
+    Parameters as in :func:`build_heightfield_material`.
+    """
     b.brdf  # noqa: B018 - checks the product before anything changes
     label = bundle_label(b)
     mat = _existing(name or material_name(label, 'BRDF'), fresh)

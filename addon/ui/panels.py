@@ -83,10 +83,7 @@ def draw_settings(layout, context) -> None:
     box.prop(s, "key_light")
     row = box.row(align=True)
     row.prop(s, "use_lod")
-    sub = row.row(align=True)
-    sub.enabled = s.use_lod
-    sub.prop(s, "lod_near")
-    sub.prop(s, "lod_far")
+    draw_props(row.row(align=True), s, ("lod_near", "lod_far"), enabled=s.use_lod)
     row = box.row(align=True)
     row.operator("loomlight.apply_material", icon='MATERIAL').kind = 'AUTO'  # BTF cloth where the bundle has a BTF
     row.operator("loomlight.apply_material", text="BRDF Level").kind = 'BRDF'
@@ -101,6 +98,13 @@ def draw_settings(layout, context) -> None:
         layout.label(text=KEY_LIGHT_LIMITS, icon='INFO')
 
 
+def draw_props(layout, data, names, *, enabled: bool) -> None:
+    """Properties ``names`` of ``data`` in ``layout``, greyed out unless ``enabled``."""
+    layout.enabled = enabled
+    for name in names:
+        layout.prop(data, name)
+
+
 def draw_material(box, mat) -> None:
     """The active object's Loomlight material: what it is, its real scale and its settings (editable)."""
     ms = mat.loomlight
@@ -111,10 +115,7 @@ def draw_material(box, mat) -> None:
         node = nodes[0]
         box.label(text=scale_text(mat), icon='FULLSCREEN_ENTER')
         box.prop(ms, "use_real_scale")
-        col = box.column(align=True)
-        col.enabled = ms.use_real_scale
-        col.prop(ms, "tile_size")
-        col.prop(ms, "uv_scale")
+        draw_props(box.column(align=True), ms, ("tile_size", "uv_scale"), enabled=ms.use_real_scale)
         row = box.row(align=True)
         row.enabled = not ms.use_real_scale
         for axis, text in enumerate(("Tiling U", "V")):

@@ -56,9 +56,9 @@ def sample_extend(image: np.ndarray, t: np.ndarray) -> np.ndarray:
     return a * (1 - fy) + b * fy
 
 
-def tile_coordinates(uv, tiling: float = 1.0) -> np.ndarray:
-    """``fract(uv · tiling)``: (...,2) float64."""
-    s = np.asarray(uv, dtype=np.float64) * float(tiling)
+def tile_coordinates(uv, tiling=1.0) -> np.ndarray:
+    """``fract(uv · tiling)``: (...,2) float64; ``tiling`` one number or (x, y) repeats along U and V."""
+    s = np.asarray(uv, dtype=np.float64) * np.asarray(tiling, dtype=np.float64)
     return s - np.floor(s)
 
 

@@ -1,6 +1,8 @@
 """Helpers of the cloth-material tests: a tiny preset, a scene with a plane, a camera and a sun."""
 
 import math
+import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -58,6 +60,18 @@ def bake_tiny(folder: Path) -> Path:
     from loomlight.precompute import bake as pipeline
 
     return pipeline.bake_preset(write_tiny_preset(folder), Path(folder) / "tiny-weave.loom")
+
+
+def bake_tiny_btf(folder: Path) -> Path:
+    """A tiny BTF bundle (8 × 8 directions, 16² images) of the plain-weave-cotton mesh tile → bundle path."""
+    mesh, out = Path(folder) / "tile.ply", Path(folder) / "tiny-btf.loom"
+    run = dict(cwd=REPO, check=True, capture_output=True, text=True, timeout=300)
+    subprocess.run([sys.executable, "-m", "precompute", "model", str(REPO / "presets/plain-weave-cotton.toml"),
+                    "--out", str(mesh)], **run)
+    subprocess.run([sys.executable, "-m", "precompute", "btf", "--mesh", str(mesh), "--views", "8", "--lights", "8",
+                    "--res", "16", "--bounces", "1", "--directions", "32", "--albedo", "0.8", "0.7", "0.5",
+                    "--ks", "0.05", "--out", str(out), "--quiet"], **run)
+    return out
 
 
 def plane_scene(size: int = 32, sun_rotation=(55.0, 0.0, 40.0), strength: float = 2.5, engine='BLENDER_EEVEE'):

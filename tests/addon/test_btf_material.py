@@ -49,15 +49,7 @@ def lod_bundle(source_addon, tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def btf_bundle(source_addon, tmp_path_factory):
-    folder = tmp_path_factory.mktemp("btf")
-    mesh, out = folder / "tile.ply", folder / "tiny-btf.loom"
-    run = dict(cwd=_cloth.REPO, check=True, capture_output=True, text=True, timeout=300)
-    subprocess.run([sys.executable, "-m", "precompute", "model", str(_cloth.REPO / "presets/plain-weave-cotton.toml"),
-                    "--out", str(mesh)], **run)
-    subprocess.run([sys.executable, "-m", "precompute", "btf", "--mesh", str(mesh), "--views", "8", "--lights", "8",
-                    "--res", "16", "--bounces", "1", "--directions", "32", "--albedo", "0.8", "0.7", "0.5",
-                    "--ks", "0.05", "--out", str(out), "--quiet"], **run)
-    return out
+    return _cloth.bake_tiny_btf(tmp_path_factory.mktemp("btf"))
 
 
 def open_model(path):

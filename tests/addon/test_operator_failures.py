@@ -60,19 +60,26 @@ def results(operator_classes, monkeypatch):
 
 
 @pytest.fixture
-def cloth_scene(tiny_bundle, tmp_path):
-    """A scene with the bundle ``good.loom`` loaded, its material on a UV plane and non-default settings."""
+def loaded_scene(tiny_bundle, tmp_path):
+    """A scene with the bundle ``good.loom`` loaded, a selected plane with a material, non-default settings."""
     good = tmp_path / "good.loom"
     shutil.copytree(tiny_bundle, good)
     bpy.ops.mesh.primitive_plane_add()
     plane = bpy.context.active_object
     plane.select_set(True)
+    plane.data.materials.append(bpy.data.materials.new("Painted"))
     assert bpy.ops.loomlight.load_bundle(filepath=str(good)) == {'FINISHED'}
-    assert bpy.ops.loomlight.apply_material() == {'FINISHED'}
     s = bpy.context.scene.loomlight
     s.output, s.use_preset_settings, s.lod_near, s.resolution = str(tmp_path / "out.loom"), False, 4.5, 32
     bpy.data.texts.new("notes")
     return good
+
+
+@pytest.fixture
+def cloth_scene(loaded_scene):
+    """:func:`loaded_scene` with the bundle's cloth material on the plane (it has groups and images to lose)."""
+    assert bpy.ops.loomlight.apply_material() == {'FINISHED'}
+    return loaded_scene
 
 
 def file_state() -> dict:
@@ -212,25 +219,25 @@ def assert_names(message, bundle: Path, what: str) -> None:
 
 
 @pytest.mark.parametrize("case", BAD_BUNDLES)
-def test_load_bundle_refuses_a_bad_bundle(cloth_scene, tiny_bundle, tmp_path, results, case):
+def test_load_bundle_refuses_a_bad_bundle(loaded_scene, tiny_bundle, tmp_path, results, case):
     path, what = bad_bundle(tiny_bundle, tmp_path, case)
     message = fails(results, "load_bundle", filepath=str(path))
     assert_names(message, path, what)
-    assert bpy.context.scene.loomlight.bundle_path == str(cloth_scene)  # the broken path is never stored
+    assert bpy.context.scene.loomlight.bundle_path == str(loaded_scene)  # the broken path is never stored
 
 
 @pytest.mark.parametrize("kind, case", [
     *(("AUTO", case) for case in SAMPLE + list(BAD_BUNDLES)[len(MANIFEST_CASES):]),
     *(("BRDF", case) for case in SAMPLE[::2]),  # the BRDF level reads no heightfield maps
 ])
-def test_apply_material_refuses_a_bad_bundle(cloth_scene, tiny_bundle, tmp_path, results, kind, case):
+def test_apply_material_refuses_a_bad_bundle(loaded_scene, tiny_bundle, tmp_path, results, kind, case):
     path, what = bad_bundle(tiny_bundle, tmp_path, case)
     bpy.context.scene.loomlight.bundle_path = str(path)
     assert_names(fails(results, "apply_material", kind=kind), path, what)
 
 
 @pytest.mark.parametrize("case", SAMPLE)
-def test_rebake_refuses_a_bad_bundle(cloth_scene, tiny_bundle, tmp_path, results, case):
+def test_rebake_refuses_a_bad_bundle(loaded_scene, tiny_bundle, tmp_path, results, case):
     path, what = bad_bundle(tiny_bundle, tmp_path, case)
     bpy.context.scene.loomlight.bundle_path = str(path)
     assert_names(fails(results, "rebake"), path, what)
@@ -263,7 +270,7 @@ def test_apply_material_refuses_a_bundle_without_the_level(cloth_scene, tiny_bun
 # -- bad paths, selections and settings ---------------------------------------------------
 
 
-def test_load_bundle_refuses_paths_that_are_not_bundles(cloth_scene, tmp_path, results):
+def test_load_bundle_refuses_paths_that_are_not_bundles(loaded_scene, tmp_path, results):
     folder = tmp_path / "just-a-folder"
     folder.mkdir()
     (tmp_path / "file.loom").write_text("not a folder")
@@ -305,7 +312,7 @@ def write(path: Path, text: str) -> Path:
     ("preset_file", "{tmp}/wrong-types.toml", "wrong-types.toml"),
     ("source", "TILE_OBJECT", "tile object"),  # and none chosen
 ])
-def test_bake_refuses_bad_settings(cloth_scene, tmp_path, results, setting, value, what):
+def test_bake_refuses_bad_settings(loaded_scene, tmp_path, results, setting, value, what):
     write(tmp_path / "a-file.loom", "not a bundle")
     write(tmp_path / "broken.toml", "schema = 1\n[heightfield\n")
     write(tmp_path / "wrong-types.toml", _cloth.TINY_PRESET.replace("resolution = [16, 16]", 'resolution = "big"'))
@@ -314,20 +321,20 @@ def test_bake_refuses_bad_settings(cloth_scene, tmp_path, results, setting, valu
     assert not (tmp_path / "out.loom").exists()
 
 
-def test_bake_refuses_a_tile_object_that_is_no_tile(cloth_scene, tmp_path, results):
+def test_bake_refuses_a_tile_object_that_is_no_tile(loaded_scene, tmp_path, results):
     s = bpy.context.scene.loomlight
     s.source, s.tile_object = 'TILE_OBJECT', bpy.data.objects["Plane"]
     assert "Plane" in fails(results, "bake")
 
 
-def test_rebake_needs_a_bundle_with_its_preset(cloth_scene, tmp_path, results):
+def test_rebake_needs_a_bundle_with_its_preset(loaded_scene, tmp_path, results):
     s = bpy.context.scene.loomlight
     s.bundle_path = ""
     assert "load or bake a bundle" in fails(results, "rebake")
-    s.bundle_path = str(cloth_scene)
-    set_in("provenance", "preset_file", value=str(tmp_path / "deleted.toml"))(cloth_scene)
-    set_in("provenance", "preset", value="no-such-preset")(cloth_scene)
-    assert cloth_scene.name in fails(results, "rebake")
+    s.bundle_path = str(loaded_scene)
+    set_in("provenance", "preset_file", value=str(tmp_path / "deleted.toml"))(loaded_scene)
+    set_in("provenance", "preset", value="no-such-preset")(loaded_scene)
+    assert loaded_scene.name in fails(results, "rebake")
 
 
 def image_with_pixels(name, values, size=8):
@@ -345,7 +352,7 @@ def image_with_pixels(name, values, size=8):
     (lambda tmp: image_with_pixels("heights", float("nan")), dict(image="heights"), "heights"),
     (lambda tmp: image_with_pixels("heights", 0.5), dict(image="heights", output="{tmp}/good.loom"), "good.loom"),
 ])
-def test_bake_heightfield_refuses_bad_images(cloth_scene, tmp_path, results, make, props, what):
+def test_bake_heightfield_refuses_bad_images(loaded_scene, tmp_path, results, make, props, what):
     if make is not None:
         make(tmp_path)
     props = {key: value.format(tmp=tmp_path) if isinstance(value, str) else value for key, value in props.items()}
@@ -354,7 +361,7 @@ def test_bake_heightfield_refuses_bad_images(cloth_scene, tmp_path, results, mak
     assert not (tmp_path / "heights.loom").exists()
 
 
-def test_bake_heightfield_refuses_an_image_without_pixels(cloth_scene, tmp_path, results):
+def test_bake_heightfield_refuses_an_image_without_pixels(loaded_scene, tmp_path, results):
     image = bpy.data.images.new("lost", 8, 8)
     image.source, image.filepath = 'FILE', str(tmp_path / "lost.png")
     assert "lost" in fails(results, "bake_heightfield", image="lost", output=str(tmp_path / "lost.loom"))
@@ -367,7 +374,7 @@ def test_bake_heightfield_refuses_an_image_without_pixels(cloth_scene, tmp_path,
     ("add_weave", dict(warp_radius=0.75), "do not fit their spacing"),
     ("add_knit", dict(yarn_radius=0.5), "yarn too thick"),
 ])
-def test_add_tile_refuses_bad_parameters(cloth_scene, tmp_path, results, operator, props, what):
+def test_add_tile_refuses_bad_parameters(loaded_scene, tmp_path, results, operator, props, what):
     write(tmp_path / "garbage.png", "not an image")
     props = {key: value.format(tmp=tmp_path) if isinstance(value, str) else value for key, value in props.items()}
     assert what in fails(results, operator, preset="CUSTOM", **props)
@@ -422,7 +429,7 @@ def fails_midway(source_addon):
     ("bug", "Fails Midway failed: KeyError: 'missing key' (a bug: the console has the details)"),
     ("report", "reported by the operator"),
 ], ids=["bundle-error", "bug", "reported"])
-def test_the_guard_takes_back_what_a_failing_operator_did(cloth_scene, fails_midway, capfd, mode, expected):
+def test_the_guard_takes_back_what_a_failing_operator_did(loaded_scene, fails_midway, capfd, mode, expected):
     before = file_state()
     with pytest.raises(RuntimeError) as info:
         bpy.ops.loomlight.test_fails_midway(mode=mode)

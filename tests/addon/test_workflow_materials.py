@@ -6,8 +6,6 @@ panel draws is one that the code behind it reads.
 
 import ast
 import shutil
-import subprocess
-import sys
 from pathlib import Path
 
 import bpy
@@ -38,15 +36,7 @@ def tall_bundle(source_addon, tmp_path_factory):
 @pytest.fixture(scope="module")
 def btf_bundle(source_addon, tmp_path_factory):
     """A tiny BTF bundle of a mesh tile (8 × 8 directions, 16² images)."""
-    folder = tmp_path_factory.mktemp("btf")
-    mesh, out = folder / "tile.ply", folder / "tiny-btf.loom"
-    run = dict(cwd=_cloth.REPO, check=True, capture_output=True, text=True, timeout=300)
-    subprocess.run([sys.executable, "-m", "precompute", "model", str(_cloth.REPO / "presets/plain-weave-cotton.toml"),
-                    "--out", str(mesh)], **run)
-    subprocess.run([sys.executable, "-m", "precompute", "btf", "--mesh", str(mesh), "--views", "8", "--lights", "8",
-                    "--res", "16", "--bounces", "1", "--directions", "32", "--albedo", "0.8", "0.7", "0.5",
-                    "--ks", "0.05", "--out", str(out), "--quiet"], **run)
-    return out
+    return _cloth.bake_tiny_btf(tmp_path_factory.mktemp("btf"))
 
 
 def plane(size=2.0, x=0.0):
@@ -309,7 +299,8 @@ def test_every_property_the_panel_draws_is_read_by_its_code(tiny_bundle):
                 assert isinstance(data, bpy.types.NodeSocket) and name == "default_value"
                 assert data.node.id_data == mat.node_tree and not data.is_linked, \
                     f"{data.node.name}.{data.name} is linked: its value would be ignored"
-    shown = {n for d, n in drawn if d == mat.loomlight} | {d.name for d, n in drawn if isinstance(d, bpy.types.NodeSocket)}
+    shown = {n for d, n in drawn if d == mat.loomlight}
+    shown |= {d.name for d, n in drawn if isinstance(d, bpy.types.NodeSocket)}
     assert {"use_real_scale", "tile_size", "Tiling", "Strength", "Tint", "From Min", "From Max"} <= shown
     texts = [t for d, t in log if d == "label"]
     assert any(t.startswith("Tile 1 mm × 1 mm, aspect 1") for t in texts), texts
