@@ -1,6 +1,6 @@
 """Operators that fail leave the file as it was: one error line, nothing added, settings restored.
 
-:func:`guarded` wraps an operator's ``execute`` (or ``invoke``). Before the
+:func:`guarded` wraps an operator's ``execute`` (or a method it calls). Before the
 body runs it takes a :class:`Snapshot`: the data-blocks of the collections
 in :data:`COLLECTIONS` (by ``session_uid``) and the values of the scene's
 ``Scene.loomlight`` settings. When the body raises, or returns
@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import functools
 import traceback
-from contextlib import contextmanager
 from dataclasses import dataclass
 
 import bpy
@@ -132,17 +131,6 @@ def settings_values_equal(current, saved) -> bool:
     if hasattr(current, "__len__") and not isinstance(current, str):
         return tuple(current) == tuple(saved)
     return current == saved
-
-
-@contextmanager
-def unchanged_on_failure(scene):
-    """Run a block; if it raises, :func:`restore` what it changed and re-raise."""
-    snapshot = take(scene)
-    try:
-        yield snapshot
-    except BaseException:
-        restore(snapshot)
-        raise
 
 
 def failure_message(op, ex: BaseException) -> str:
