@@ -33,7 +33,7 @@ $(VENV)/.installed: requirements.txt requirements-dev.txt
 	$(PY) -m pip install --quiet -r requirements-dev.txt
 	touch $@
 
-$(VENV311)/.installed: requirements.txt
+$(VENV311)/.installed: requirements.txt Makefile
 	@test -n "$(PYTHON311)" || { echo "error: Python 3.11 not found on PATH or through pyenv" >&2; exit 2; }
 	test -x $(PY311) || $(PYTHON311) -m venv $(VENV311)
 	$(PY311) -m pip install --quiet --upgrade pip

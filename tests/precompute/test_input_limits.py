@@ -576,3 +576,38 @@ def test_fuzzed_mesh_files_give_a_finite_bundle_or_one_error_line(tmp_path_facto
         assert finite_bundle(out), err
     else:
         assert_refused(rc, err, str(mesh), outputs=[out])
+
+
+@st.composite
+def height_images(draw):
+    """(suffix, pixels or raw bytes): small images with odd shapes, channels and values, or garbage bytes."""
+    if draw(st.integers(0, 9)) == 0:  # not an image at all, or a cut-off one
+        return draw(st.sampled_from([".exr", ".png"])), draw(st.binary(min_size=0, max_size=64))
+    rows, cols = draw(st.integers(1, 12)), draw(st.integers(1, 12))
+    channels = draw(st.sampled_from([1, 2, 3, 4]))
+    values = st.one_of(st.floats(-1e3, 1e3, width=32), st.sampled_from([0.0, np.nan, np.inf, -np.inf, 3e38]))
+    pixels = np.array(draw(st.lists(values, min_size=rows * cols * channels, max_size=rows * cols * channels)),
+                      dtype=np.float32).reshape(rows, cols, channels)
+    suffix = draw(st.sampled_from([".exr", ".png"]))
+    return suffix, pixels
+
+
+@FUZZ
+@given(image=height_images(), extent=st.sampled_from([("1", "1"), ("2", "0.5"), ("1e-3", "1e-3")]),
+       scale=st.sampled_from(["1", "0.01", "1e5"]))
+def test_fuzzed_height_images_give_a_finite_bundle_or_one_error_line(tmp_path_factory, image, extent, scale):
+    tmp = tmp_path_factory.mktemp("height")
+    suffix, data = image
+    path = tmp / f"height{suffix}"
+    if isinstance(data, bytes):
+        path.write_bytes(data)
+    else:
+        pixels = np.nan_to_num(np.clip(data, 0, 1)) if suffix == ".png" else data  # PNG stores [0, 1] only
+        write_image(str(path), pixels, dtype="uint8" if suffix == ".png" else "float")
+    out = tmp / "h.loom"
+    rc, err = run_main("visibility", "--heightfield", path, "--extent", *extent, "--height-scale", scale,
+                       "--directions", 8, "--out", out, "--quiet", "--max-memory", 2)
+    if rc == 0:
+        assert finite_bundle(out), err
+    else:
+        assert_refused(rc, err, outputs=[out])
