@@ -17,13 +17,14 @@ PYTHON311 ?= $(shell tools/find_python.sh 3.11)
 PRESET  ?= presets/plain-weave.toml
 DEMO    ?= out/plain-weave.loom
 
-.PHONY: help venv venv311 venv45 test-blender45 test test-backend test-backend-311 test-addon demo bench extension clean
+.PHONY: help venv venv311 venv45 test-blender45 test test-backend test-backend-311 test-addon demo bench extension docs clean
 
 help:
 	@echo "make demo       bake $(PRESET) into $(DEMO) and write its contact sheet"
 	@echo "make test       run the whole test suite (backend on 3.13 and 3.11, add-on through bpy)"
 	@echo "make bench      print the benchmark figures (docs/benchmarks.md)"
 	@echo "make extension  build and validate dist/loomlight-<version>-<platform>.zip"
+	@echo "make docs       build the documentation site into build/site (strict: broken links fail)"
 	@echo "make venv       create .venv (Python 3.13, pinned requirements)"
 
 $(VENV)/.installed: requirements.txt requirements-dev.txt
@@ -75,6 +76,10 @@ bench: venv
 	$(PY) -m precompute.bench heightfield
 	$(PY) -m precompute.bench geometry
 	$(PY) -m precompute.bench mesh
+
+docs: venv
+	NO_MKDOCS_2_WARNING=1 $(PY) -m mkdocs build --strict
+	@echo "site: build/site/index.html"
 
 extension: venv
 	$(PY) tools/build_extension.py --output-dir dist

@@ -1,0 +1,1 @@
+"""Build helpers of the documentation site (``make docs``)."""
