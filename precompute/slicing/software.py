@@ -148,6 +148,9 @@ def slice_edges(prisms: Prisms, normal, offset: float, candidates=None) -> tuple
     ids = np.arange(len(prisms), dtype=np.int64) if candidates is None else np.asarray(candidates, dtype=np.int64)
     corners = prisms.corners[ids]                                 # (C, 6, 3)
     d = corners @ n - off                                         # (C, 6)
+    # A corner within rounding of the plane is on it: the normal edge then owns it alone, instead of an
+    # adjacent edge crossing at λ ≈ 1e-17 and issuing the same point twice.
+    d[np.abs(d) <= 1e-12 * (abs(off) + np.abs(corners).max(initial=0.0))] = 0.0
     ends = d[:, EDGE_ENDS]                                        # (C, 9, 2)
     lam = np.concatenate([_crossings(ends[:, :3], True), _crossings(ends[:, 3:], False)], axis=1)  # (C, 9)
     # Slots per quad i: normal edge i (key 0), upper edge i (key λ), lower edge i (key λ): order by key.

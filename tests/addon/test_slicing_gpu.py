@@ -1,0 +1,225 @@
+"""Slicing on the GPU (thesis 10.3–10.5) through Blender's gpu module, headless (software GL).
+
+* The three algorithms draw a semi-transparent volume over a sheet; each image
+  must match a CPU ray-marched reference of the same shell
+  (``precompute.slicing.reference``, exact closed-form mapping, no prisms)
+  within 2/255 on average, and the algorithms must agree with each other.
+* Coverage: one opaque plane, drawn by each algorithm, covers exactly the
+  pixels whose centres lie inside the CPU slicer's polygons.
+* The viewport handler comes and goes with the setting and with unregister;
+  ``loomlight.render_slices`` composites over EEVEE with the scene's depth.
+"""
+
+import bpy
+import gpu
+import numpy as np
+import pytest
+from mathutils import Matrix, Vector
+
+SIZE = 40
+THICKNESS = 0.2
+TOLERANCE = 2.0 / 255.0
+
+
+@pytest.fixture(scope="module")
+def gpu_modules(source_addon):
+    from loomlight.addon.gpu import render, slicer
+    from loomlight.precompute import slicing
+    from loomlight.precompute.slicing import reference
+    render.ensure_gpu()
+    return slicer, slicing, reference
+
+
+def _sheet(n=6):
+    x, y = np.meshgrid(np.linspace(0, 1, n + 1), np.linspace(0, 1, n + 1), indexing="ij")
+    v = np.stack([x.ravel(), y.ravel(), np.zeros(x.size)], 1)
+    idx = np.arange((n + 1) ** 2).reshape(n + 1, n + 1)
+    a, b, c, d = idx[:-1, :-1].ravel(), idx[1:, :-1].ravel(), idx[1:, 1:].ravel(), idx[:-1, 1:].ravel()
+    return v, np.concatenate([np.stack([a, b, c], 1), np.stack([a, c, d], 1)])
+
+
+def _volume():
+    z, y, x = 8, 16, 16
+    zz, yy, xx = np.meshgrid((np.arange(z) + .5) / z, (np.arange(y) + .5) / y, (np.arange(x) + .5) / x, indexing="ij")
+    alpha = 0.35 * (0.5 + 0.5 * np.sin(2 * np.pi * xx) * np.cos(2 * np.pi * yy)) * (zz < 0.8)
+    return np.stack([0.2 + 0.6 * xx, 0.3 + 0.5 * yy, 0.8 - 0.6 * zz, alpha], -1).astype(np.float32)
+
+
+def _view(direction):
+    """Orthographic view looking along ``direction`` at the sheet: (view-projection, near, far)."""
+    fwd = Vector(direction).normalized()
+    right = fwd.cross(Vector((0, 1, 0))).normalized()
+    up = right.cross(fwd)
+    eye = Vector((0.5, 0.5, 0.1)) - fwd * 3
+    view = Matrix(((*right, -right.dot(eye)), (*up, -up.dot(eye)), (*(-fwd), fwd.dot(eye)), (0, 0, 0, 1)))
+    half, near, far = 0.8, 0.1, 6.0
+    proj = Matrix(((1 / half, 0, 0, 0), (0, 1 / half, 0, 0), (0, 0, -2 / (far - near), -(far + near) / (far - near)),
+                   (0, 0, 0, 1)))
+    return proj @ view, near, far
+
+
+def _draw(volume, vp, direction, settings):
+    off = gpu.types.GPUOffScreen(SIZE, SIZE, format='RGBA32F')
+    try:
+        with off.bind():
+            fb = gpu.state.active_framebuffer_get()
+            fb.clear(color=(0, 0, 0, 0))
+            volume.draw(vp, direction, settings)
+            return np.array(fb.read_color(0, 0, SIZE, SIZE, 4, 0, 'FLOAT').to_list()).reshape(SIZE, SIZE, 4)
+    finally:
+        off.free()
+
+
+def _pixel_rays(vp):
+    ndc = (np.arange(SIZE) + 0.5) / SIZE * 2 - 1
+    nx, ny = np.meshgrid(ndc, ndc)
+    pts = np.stack([nx.ravel(), ny.ravel(), -np.ones(SIZE * SIZE), np.ones(SIZE * SIZE)], 1) @ np.array(vp.inverted()).T
+    return pts[:, :3] / pts[:, 3:4]
+
+
+@pytest.fixture(scope="module")
+def scene_data(gpu_modules):
+    slicer, slicing, reference = gpu_modules
+    v, f = _sheet()
+    prisms = slicing.Prisms.from_mesh(v, f, np.tile([0, 0, 1.0], (len(v), 1)), THICKNESS, uvs=v[:, :2],
+                                      tiling=(2.0, 2.0))
+    rgba = _volume()
+    direction = np.array([-0.3, -0.2, -1.0]) / np.linalg.norm([-0.3, -0.2, -1.0])
+    vp, near, far = _view(direction)
+    ref = reference.march(rgba.astype(np.float64), reference.sheet_mapping((1, 1), THICKNESS, (2, 2)), _pixel_rays(vp),
+                          direction, 0.0, far - near, 2400, THICKNESS / rgba.shape[0]).reshape(SIZE, SIZE, 4)
+    return slicer.SlicedVolume(prisms, rgba), vp, direction, ref, prisms
+
+
+@pytest.mark.parametrize("algorithm", ["SOFTWARE", "HYBRID", "HARDWARE"])
+def test_each_algorithm_matches_the_ray_marched_reference(gpu_modules, scene_data, algorithm):
+    slicer = gpu_modules[0]
+    volume, vp, direction, ref, _ = scene_data
+    image = _draw(volume, vp, direction, slicer.DrawSettings(planes=300, algorithm=algorithm))
+    assert ref[..., 3].mean() > 0.1                         # the volume really covers the view
+    diff = np.abs(image - ref)
+    assert diff.mean() <= TOLERANCE, f"{algorithm}: mean |Δ| {diff.mean():.5f}"
+    assert np.percentile(diff, 99) <= 4 * TOLERANCE
+
+
+def test_the_algorithms_and_the_trivial_reject_agree(gpu_modules, scene_data):
+    slicer = gpu_modules[0]
+    volume, vp, direction, _, _ = scene_data
+    images = {(alg, rej): _draw(volume, vp, direction, slicer.DrawSettings(planes=120, algorithm=alg, reject=rej))
+              for alg, rej in (("SOFTWARE", True), ("HYBRID", True), ("HARDWARE", True), ("HARDWARE", False))}
+    base = images[("SOFTWARE", True)]
+    for key, image in images.items():
+        assert np.abs(image - base).max() < 1e-4, key
+
+
+def _inside(points2d, polygon2d):
+    """Pixel centres strictly inside a convex counter-clockwise polygon."""
+    inside = np.ones(len(points2d), dtype=bool)
+    for a, b in zip(polygon2d, np.roll(polygon2d, -1, axis=0)):
+        inside &= (b[0] - a[0]) * (points2d[:, 1] - a[1]) - (b[1] - a[1]) * (points2d[:, 0] - a[0]) > 1e-9
+    return inside
+
+
+def test_one_opaque_plane_covers_the_cpu_polygons(gpu_modules, scene_data):
+    slicer, slicing, _ = gpu_modules
+    _, vp, direction, _, prisms = scene_data
+    opaque = np.ones((4, 4, 4, 4), dtype=np.float32)
+    volume = slicer.SlicedVolume(prisms, opaque)
+    stack = slicing.view_planes(prisms, direction, 1)
+    poly = slicing.slice(prisms, stack.normal, stack.offsets[0])
+    # CPU: which pixel centres fall inside a polygon (projected to the screen).
+    m = np.array(vp)
+    clip = np.c_[poly.points, np.ones(len(poly.points))] @ m.T
+    screen = (clip[:, :2] / clip[:, 3:4] + 1) / 2 * SIZE
+    centres = np.stack(np.meshgrid(np.arange(SIZE) + 0.5, np.arange(SIZE) + 0.5), -1).reshape(-1, 2)
+    covered = np.zeros(len(centres), dtype=bool)
+    sure = np.ones(len(centres), dtype=bool)
+    for start, size in zip(poly.starts, poly.sizes):
+        tri = screen[start:start + size]
+        if np.dot(tri[:, 0], np.roll(tri[:, 1], -1)) - np.dot(tri[:, 1], np.roll(tri[:, 0], -1)) < 0:
+            tri = tri[::-1]
+        covered |= _inside(centres, tri)
+        # Pixels within a hair of an edge may go either way in the rasterizer's fill rule.
+        for a, b in zip(tri, np.roll(tri, -1, axis=0)):
+            t = np.clip(((centres - a) @ (b - a)) / max((b - a) @ (b - a), 1e-12), 0, 1)
+            sure &= np.linalg.norm(centres - (a + t[:, None] * (b - a)), axis=1) > 1e-3
+    for algorithm in ("SOFTWARE", "HYBRID", "HARDWARE"):
+        image = _draw(volume, vp, direction, slicer.DrawSettings(planes=1, algorithm=algorithm))
+        got = image[..., 3].reshape(-1) > 0.5
+        assert covered.sum() > 100
+        np.testing.assert_array_equal(got[sure], covered[sure], err_msg=algorithm)
+
+
+def _garment_scene(tmp_path, rgba):
+    """A UV'd 2×2 grid garment with a volume, a cube occluding part of it, an orthographic camera."""
+    bpy.ops.mesh.primitive_grid_add(x_subdivisions=4, y_subdivisions=4, size=2.0)
+    garment = bpy.context.active_object
+    np.save(tmp_path / "vol.npy", rgba)
+    s = garment.loomlight_volume
+    s.source, s.filepath, s.thickness, s.planes = 'NPY', str(tmp_path / "vol.npy"), 0.3, 64
+    bpy.ops.mesh.primitive_cube_add(size=0.5, location=(0.6, 0.6, 0.8))
+    scene = bpy.context.scene
+    cam = bpy.data.objects.new("Camera", bpy.data.cameras.new("Camera"))
+    scene.collection.objects.link(cam)
+    cam.data.type, cam.data.ortho_scale = 'ORTHO', 2.4
+    cam.location = (0, 0, 4)
+    scene.camera = cam
+    scene.render.engine = 'BLENDER_EEVEE'
+    scene.render.resolution_x = scene.render.resolution_y = 32
+    scene.eevee.taa_render_samples = 1
+    return garment
+
+
+def test_the_viewport_handler_follows_the_setting_and_unregister(source_addon):
+    from loomlight.addon.gpu import viewport
+    bpy.ops.mesh.primitive_plane_add()
+    obj = bpy.context.active_object
+    assert not viewport.is_active()
+    obj.loomlight_volume.enabled = True
+    assert viewport.is_active()
+    obj.loomlight_volume.enabled = False
+    assert not viewport.is_active()
+    obj.loomlight_volume.enabled = True
+    source_addon.unregister()
+    try:
+        assert not viewport.is_active()
+    finally:
+        source_addon.register()
+
+
+def test_render_slices_composites_over_eevee_with_depth(source_addon, tmp_path):
+    rgba = np.zeros((4, 4, 4, 4), dtype=np.float32)
+    rgba[...] = (1.0, 0.1, 0.1, 0.5)
+    garment = _garment_scene(tmp_path, rgba)
+    garment.loomlight_volume.enabled = True
+    out = tmp_path / "slices.exr"
+    assert bpy.ops.loomlight.render_slices(filepath=str(out), algorithm='HARDWARE') == {'FINISHED'}
+    assert out.is_file() and not list(tmp_path.glob(".slices*"))
+    import OpenImageIO as oiio
+    img = oiio.ImageBuf(str(out)).get_pixels(oiio.FLOAT)
+    red = img[..., 0] - img[..., 1]
+    # Pixel of the cube (in front of the shell, upper right), of the bare shell (lower left).
+    assert red[8, 24] < 0.05                                   # the cube hides the volume
+    assert red[24, 8] > 0.3                                    # the volume shows over the garment
+    assert img[..., 3].min() > 0.0
+
+
+def test_bad_volume_settings_are_one_error(source_addon, tmp_path):
+    bpy.ops.mesh.primitive_plane_add()
+    obj = bpy.context.active_object
+    obj.data.uv_layers.remove(obj.data.uv_layers[0])
+    obj.data.update()
+    s = obj.loomlight_volume
+    np.save(tmp_path / "vol.npy", np.ones((2, 2, 2, 4), dtype=np.float32))
+    s.source, s.filepath = 'NPY', str(tmp_path / "vol.npy")
+    with pytest.raises(RuntimeError, match="no UV map"):
+        bpy.ops.loomlight.check_volume()
+    bpy.ops.mesh.primitive_plane_add()
+    s = bpy.context.active_object.loomlight_volume
+    np.save(tmp_path / "bad.npy", np.ones((2, 2, 4), dtype=np.float32))
+    s.source, s.filepath = 'NPY', str(tmp_path / "bad.npy")
+    with pytest.raises(RuntimeError, match=r"\(Z, Y, X, 4\)"):
+        bpy.ops.loomlight.check_volume()
+    with pytest.raises(RuntimeError, match="Draw Volume"):
+        bpy.ops.loomlight.render_slices(filepath=str(tmp_path / "x.exr"))
+    assert not (tmp_path / "x.exr").exists()
