@@ -9,10 +9,10 @@ of 10.5 and emulates their vertex program.  The GPU side lives in
 ``addon/gpu/`` and ``shaders/slicing/``.
 """
 
-from . import hardware
+from . import hardware, scenes
 from .planes import PlaneStack, view_planes
 from .prisms import Prisms, folded, safe_thickness
 from .software import ABOVE, BELOW, EDGE_ENDS, WITHIN, Polygons, classify, slice, slice_edges
 
 __all__ = ["Prisms", "folded", "safe_thickness", "PlaneStack", "view_planes", "Polygons", "classify", "slice",
-           "slice_edges", "hardware", "ABOVE", "WITHIN", "BELOW", "EDGE_ENDS"]
+           "slice_edges", "hardware", "scenes", "ABOVE", "WITHIN", "BELOW", "EDGE_ENDS"]
