@@ -1,8 +1,13 @@
-"""``model PRESET --out TILE.ply|TILE.obj [--strands TILE.json] [--heightfield FILE.exr --res N] [--force]``.
+"""``model PRESET|DRAFT.wif [--out TILE.ply|TILE.obj] [--strands TILE.json] [--heightfield FILE.exr --res N]
+[--report] [--force]``.
 
-Builds the preset's geometry and writes the mesh (with its period, see
-``docs/tile-files.md``), optionally the strands as JSON and the rasterized
-heightfield as a float EXR (channels ``height`` and ``material``). Every
+Builds the preset's geometry (or the weave of a WIF draft) and writes the
+mesh (with its period, see ``docs/tile-files.md``), optionally the strands as
+JSON and the rasterized heightfield as a float EXR (channels ``height`` and
+``material``). ``--report`` prints the textile figures of a weave or knit
+(:meth:`~precompute.presets.Preset.textile_report`: cover factor from above
+and at 45°, crimp, yarn aspect ratio, loop length, tightness factor, areal
+density); with ``--report`` alone nothing is written. Every
 output is built first and then written together, atomically (temporary
 siblings flushed and renamed at the end): an error or a full disk leaves
 nothing and the old files as they were, and existing files are refused
@@ -21,6 +26,7 @@ from ..core import atomic
 from ..core.errors import InputError
 from ..core.images import write_image
 from ..geometry.rasterize import rasterize
+from ..geometry.textile import tightness_factor
 from ..tilefiles import MESH_SUFFIXES, sidecar_path
 from .options import refuse_existing
 
@@ -34,8 +40,11 @@ _RES_MIN, _RES_MAX = 4, 4096
 def add_parser(sub) -> None:
     """Add the ``model`` parser to ``sub`` (argparse subparsers)."""
     p = sub.add_parser("model", help="write a preset's tile geometry: mesh (PLY/OBJ), strands (JSON), heightfield (EXR)")
-    p.add_argument("preset", metavar="PRESET.toml", help="preset file or bundled preset name")
-    p.add_argument("--out", required=True, metavar="TILE.ply|TILE.obj", help="mesh file to write (OBJ adds TILE.obj.json)")
+    p.add_argument("preset", metavar="PRESET.toml", help="preset file, bundled preset name or WIF weaving draft")
+    p.add_argument("--out", metavar="TILE.ply|TILE.obj",
+                   help="mesh file to write (OBJ adds TILE.obj.json)")
+    p.add_argument("--report", action="store_true",
+                   help="print the textile figures: cover, crimp, yarn aspect, tightness, areal density")
     p.add_argument("--strands", metavar="TILE.json", help="also write the strands as JSON (weave and knit presets)")
     p.add_argument("--heightfield", metavar="FILE.exr", help="also write the rasterized heightfield (float EXR)")
     p.add_argument("--res", type=int, metavar="N",
@@ -44,7 +53,15 @@ def add_parser(sub) -> None:
 
 
 def _check_outputs(args):
-    """(mesh path, [every output path]) after checking suffixes and collisions."""
+    """(mesh path or None, [every output path]) after checking suffixes and collisions."""
+    if args.out is None:
+        if args.strands or args.heightfield:
+            raise InputError("--strands and --heightfield need --out")
+        if not args.report:
+            raise InputError("give --out TILE.ply|TILE.obj, --report, or both")
+        if args.res is not None:
+            raise InputError("--res needs --heightfield")
+        return None, []
     out = Path(args.out)
     if out.suffix.lower() not in MESH_SUFFIXES:
         raise InputError(f"--out {out}: unknown mesh format {out.suffix or '(no suffix)'!r}; use .ply or .obj")
@@ -95,6 +112,14 @@ def run(args) -> int:
     else:
         cloth = preset.cloth()
         mesh = preset.mesh(cloth)
+    if args.report:
+        if cloth is None:
+            raise InputError(f"--report: preset {preset.name!r} is a {preset.kind} preset; the textile figures "
+                             f"need yarns (a weave or knit preset)")
+        report = preset.textile_report(cloth)
+    if out is None:
+        _print_report(preset, report)
+        return 0
     files = {}
     if out.suffix.lower() == ".ply":
         files[out] = tilefiles.ply_bytes(mesh)
@@ -140,4 +165,18 @@ def run(args) -> int:
         print(f"wrote {args.strands}: {n_strands} strands")
     if args.heightfield:
         print(f"wrote {args.heightfield}: {raster_note}")
+    if args.report:
+        _print_report(preset, report)
     return 0
+
+
+def _print_report(preset, report) -> None:
+    """The textile figures of ``preset``, one per line."""
+    units = "metres (textile units)" if preset.units == "m" else "tile units"
+    print(f"{preset.kind} {preset.name!r}, lengths in {units}:")
+    for line in report.lines():
+        print(f"  {line}")
+    knit = None if preset.textile is None else preset.textile.knit
+    if knit is not None and knit.loop_length_mm is not None and preset.textile.yarn.tex_value is not None:
+        nominal = tightness_factor(preset.textile.yarn.tex_value, knit.loop_length_mm)
+        print(f"  given stitch length: {knit.loop_length_mm:g} mm (nominal tightness factor {nominal:.3f})")

@@ -5,7 +5,9 @@
 :mod:`.yarn` sweeps plies and fibres along them (in the rotation-minimizing
 frames of :mod:`.frames`) and :mod:`.tube` meshes the strands as tubes;
 :mod:`.patterns` names weave interlacing patterns; :mod:`.weave` and
-:mod:`.knit` build woven and weft-knitted tiles; :mod:`.implicit` meshes them
+:mod:`.knit` build woven and weft-knitted tiles, with round or flattened
+yarn cross-sections (:mod:`.sections`) and, on request, relaxed by the
+yarn-level energy of :mod:`.relax` (contact pairs from :mod:`.neighbours`); :mod:`.implicit` meshes them
 as an implicit surface instead; :mod:`.rasterize` turns any tile into a
 heightfield; :mod:`.heightfields` makes heightfield tiles directly (weaves,
 corduroy, pleated knit, test surfaces, images); :mod:`.checks` measures

@@ -11,9 +11,11 @@ import numpy as np
 from ..core.errors import InputError
 from .tile import ClothTile, MeshTile, YarnCurve
 from .bezier import bezier_points
+from .neighbours import NodeSet, near_pairs
+from .sections import oriented_support, unit_half_axes
 
 __all__ = ["periodicity_error", "is_watertight_modulo_period", "weld_modulo_period", "boundary_edges",
-           "yarn_separation", "min_distance"]
+           "yarn_separation", "section_separation", "require_relaxed_apart", "min_distance"]
 
 _CHUNK = 2048
 
@@ -205,6 +207,10 @@ def yarn_separation(tile: ClothTile, samples: int = 32) -> float:
     copies in the 3×3 neighbourhood of periods, except a yarn against copies
     of itself along its own shift (which are the same yarn).
 
+    A tile with flattened sections, or a relaxed one (``params["relax"]``,
+    whose many short segments make the brute force slow), is measured by
+    :func:`section_separation` instead.
+
     Parameters
     ----------
     tile : ClothTile
@@ -218,6 +224,8 @@ def yarn_separation(tile: ClothTile, samples: int = 32) -> float:
     """
     if not isinstance(tile, ClothTile):
         raise InputError(f"yarn_separation needs a ClothTile, got {type(tile).__name__}")
+    if any(c.section is not None for c in tile.yarns) or "relax" in tile.params:
+        return section_separation(tile)
     px, py = (float(x) for x in tile.period)
     pts = [bezier_points(c, samples) for c in tile.yarns]
     if any(c.shift is not None for c in tile.yarns):
@@ -255,3 +263,88 @@ def yarn_separation(tile: ClothTile, samples: int = 32) -> float:
                         d = float(near.min())
                 best = min(best, d - rad[a] - rad[b])
     return float(best)
+
+
+def section_separation(tile: ClothTile, spacing: float = 0.25) -> float:
+    """Smallest gap between yarns with flattened sections (separating-axis test at sampled points).
+
+    Every periodic yarn is sampled about ``spacing`` equivalent radii apart;
+    for two samples i, j (different yarns, periodic copies, or the same yarn
+    more than ``π`` section half-widths apart along it) the gap is
+    ``|D| - h_i - h_j``, ``h`` the support function of each section along
+    the centre-to-centre vector D, the section lying in the plane normal to
+    the local tangent with its width horizontal
+    (:func:`~precompute.geometry.sections.oriented_support`). A positive gap
+    is a separating axis, so the two sections do not overlap; the minimum
+    over samples approaches the true clearance as the sampling gets finer.
+
+    Parameters
+    ----------
+    tile : ClothTile
+        Periodic yarns (open yarns are not measured).
+    spacing : float
+        Sample spacing in equivalent radii of the thinnest yarn.
+
+    Returns
+    -------
+    float
+        Scene units; negative where yarns interpenetrate, ``inf`` when no
+        samples are near each other.
+    """
+    curves = [c for c in tile.yarns if c.shift is not None]
+    if not curves:
+        return float("inf")
+    rmin = min(c.radius for c in curves)
+    pts, yarn, arc, length, shifts, a, b, chord = [], [], [], [], [], [], [], []
+    for k, c in enumerate(curves):
+        ctl_len = float(np.max(np.linalg.norm(np.diff(c.control, axis=1), axis=2).sum(axis=1)))
+        n = max(4, int(np.ceil(ctl_len / (spacing * rmin))))
+        p = bezier_points(c, n)
+        nxt = np.concatenate([p[1:], p[:1] + c.shift])
+        prv = np.concatenate([p[-1:] - c.shift, p[:-1]])
+        step = np.linalg.norm(nxt - p, axis=1)
+        pts.append(p)
+        yarn.append(np.full(len(p), k))
+        arc.append(np.concatenate([[0.0], np.cumsum(step)[:-1]]))
+        length.append(step.sum())
+        shifts.append(np.asarray(c.shift, dtype=np.float64))
+        if c.section is None:
+            ha = hb = np.full(len(p), c.radius)
+        else:  # the section's aspect at every sample (knot parameter k / n)
+            ha, hb, _, _ = unit_half_axes(c.section.shape, c.section.aspect_at(np.arange(len(p)) / n))
+            ha, hb = ha * c.radius, hb * c.radius
+        a.append(ha)
+        b.append(hb)
+        chord.append(nxt - prv)
+    p, a, b, chord = np.concatenate(pts), np.concatenate(a), np.concatenate(b), np.concatenate(chord)
+    nodes = NodeSet(np.concatenate(yarn), np.concatenate(arc), np.array(length), np.stack(shifts),
+                    np.asarray(tile.period, dtype=np.float64))
+    wide = np.maximum(a, b)
+    i, j, off = near_pairs(p, nodes, 2.0 * float(wide.max()) * 1.05, np.pi * wide)
+    if len(i) == 0:
+        return float("inf")
+    D = p[j] + off - p[i]
+    dist = np.linalg.norm(D, axis=1)
+    d = D / np.maximum(dist, 1e-300)[:, None]
+    hi = oriented_support(a[i], b[i], d, chord[i])[0]
+    hj = oriented_support(a[j], b[j], d, chord[j])[0]
+    return float(np.min(dist - hi - hj))
+
+
+def require_relaxed_apart(kind: str, period, curves) -> None:
+    """Refuse relaxed yarns that touch between their nodes.
+
+    The relaxation keeps the yarns apart at its nodes (its barrier); the
+    Bézier curves through them may sag closer in a tightly compressed
+    tile. This checks the curves themselves (:func:`section_separation`).
+
+    Raises
+    ------
+    InputError
+        When the relaxed yarns touch or interpenetrate.
+    """
+    gap = section_separation(ClothTile(kind, period, tuple(curves), ()))
+    if gap <= 0.0:
+        r = min(c.radius for c in curves)
+        raise InputError(f"relax: the relaxed yarns touch between their nodes (gap {gap / r:.3g} yarn radii); "
+                         f"lower pressing or flattening, or raise bending")

@@ -6,6 +6,11 @@ reflection method). For a periodic curve (``shift`` not None) the frame is
 transported once more over the closing edge; the angle by which it comes
 back rotated (the holonomy) is taken out linearly in arc length, so the frame
 at the end equals the frame at the start and every sweep closes up exactly.
+
+Flattened yarn sections (:mod:`.sections`) are oriented by the *flat frame*
+of :func:`flat_frames` instead: the width axis lies in the fabric plane,
+perpendicular to the tangent, the height axis towards +z. It depends on the
+tangent only, so it is periodic wherever the tangents are.
 """
 
 from __future__ import annotations
@@ -14,7 +19,7 @@ import numpy as np
 
 from ..core.vectors import unit_rows
 
-__all__ = ["frames"]
+__all__ = ["frames", "flat_frames"]
 
 _EPS = 1e-12
 
@@ -104,3 +109,29 @@ def frames(pts, shift=None):
         n = np.cos(beta)[..., None] * n + np.sin(beta)[..., None] * bn
     b = np.cross(t, n)
     return t, n, b, length, s
+
+
+def flat_frames(t, n):
+    """Width and height axes of flattened sections along polylines.
+
+    Parameters
+    ----------
+    t : (..., 3) float64
+        Unit tangents.
+    n : (..., 3) float64
+        Unit normals of another frame (the rotation-minimizing one), used
+        where the tangent is (almost) vertical and ``ẑ × t`` has no
+        direction.
+
+    Returns
+    -------
+    w, u : (..., 3) float64
+        ``w = (ẑ × t) / |ẑ × t|`` (horizontal, perpendicular to t) and
+        ``u = t × w`` (so ``(w, u, t)`` is right-handed like ``(n, b, t)``).
+    """
+    t = np.asarray(t, dtype=np.float64)
+    zt = np.stack([-t[..., 1], t[..., 0], np.zeros_like(t[..., 0])], axis=-1)  # ẑ × t
+    size = np.linalg.norm(zt, axis=-1, keepdims=True)
+    w = np.where(size > 1e-6, zt / np.maximum(size, _EPS), n)
+    w = unit_rows(w - np.sum(w * t, axis=-1, keepdims=True) * t)
+    return w, np.cross(t, w)

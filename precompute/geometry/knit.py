@@ -63,6 +63,8 @@ from ..core.errors import InputError
 from ..core.limits import MAX_COORDINATE, MIN_EXTENT
 from ..core.schema import Record, param, record_problems
 from .bezier import bezier_points, min_curvature_radius
+from .checks import require_relaxed_apart
+from .relax import RelaxFields, relax_yarns
 from .tile import ClothTile, YarnCurve
 from .yarn import sweep
 
@@ -108,7 +110,7 @@ def _row_materials_problems(value):
 
 
 @dataclass(frozen=True)
-class KnitSpec(Record):
+class KnitSpec(RelaxFields, Record):
     """Parameters of a weft-knit tile (:func:`build_knit`).
 
     Attributes
@@ -139,6 +141,15 @@ class KnitSpec(Record):
         row r has id ``row_materials[r % n]`` (and ``leg_material`` /
         ``loop_material`` are not used). Empty = off. This field is checked
         by :meth:`problems` (the schema has no integer-list kind).
+    loop_length : float
+        Yarn length of one stitch (scene units) a relaxed tile keeps: the
+        knitting machine fixes it, so the relaxation pulls the skeleton's
+        loops (usually longer) tight until they jam, and the legs incline
+        into the V; 0 keeps the skeleton's own loop length. Only used with
+        ``relax``; left out of :meth:`to_dict` at 0.
+    relax, section, bending, flattening, stretch, relax_tolerance, relax_iterations
+        Yarn section and relaxation (:class:`~precompute.geometry.relax.RelaxFields`);
+        left out of :meth:`to_dict` at their defaults.
     """
 
     _label = "knit"
@@ -157,6 +168,9 @@ class KnitSpec(Record):
     leg_material: int = param(0, kind="integer", lo=0, doc="material id of the legs")
     loop_material: int = param(1, kind="integer", lo=0, doc="material id of the loop (head and sinker)")
     row_materials: tuple = field(default=(), metadata={"doc": "material ids cycled per row (optional)"})
+    loop_length: float = param(0.0, kind="number", lo=0.0, hi=MAX_COORDINATE,
+                               doc="yarn length per stitch a relaxed tile keeps (0: the skeleton's)")
+    _omit_at_default = ("loop_length",)
 
     @classmethod
     def problems(cls, values, where: str = "") -> list:
@@ -459,7 +473,7 @@ def knit_clearance(curves, period, *, samples: int = 24) -> tuple:
     return best, where, bend
 
 
-def build_knit(spec: KnitSpec, yarn=None, *, name: str = "knit") -> ClothTile:
+def build_knit(spec: KnitSpec, yarn=None, *, name: str = "knit", progress=None) -> ClothTile:
     """A periodic weft-knit tile.
 
     Parameters
@@ -471,16 +485,31 @@ def build_knit(spec: KnitSpec, yarn=None, *, name: str = "knit") -> ClothTile:
         ``yarn_radius`` (as ``sweep`` does, split where the material id
         changes, so legs and loop keep their ids).
     name : str
+    progress : callable or None
+        ``(fraction, message)`` of the relaxation (``spec.relax``).
 
     Returns
     -------
     ClothTile
         ``kind="knit"``; ``params`` holds the spec (``to_dict()``), the
-        stitch layout and the role (``"leg"``/``"loop"``) of every segment.
+        stitch layout and the role (``"leg"``/``"loop"``) of every segment
+        of a stitch (a relaxed course has ``m`` segments per skeleton
+        segment, ``8 m`` per stitch, each with its skeleton segment's role),
+        and with ``spec.relax`` the minimisation's figures (``"relax"``).
     """
     curves, period = stitch_skeleton(spec)
+    per = 1
+    relaxed = None
+    if spec.relax:
+        length = None if spec.loop_length <= 0 else np.full(len(curves), _tile_size(spec)[0] * spec.loop_length)
+        relaxed = relax_yarns(curves, period, spec, None, progress, length=length)
+        per = relaxed.curves[0].n_segments // curves[0].n_segments
+        curves = relaxed.curves
+        require_relaxed_apart("knit", period, curves)
     strands = [s for c in curves for s in sweep(c, yarn)]
-    roles = tuple(segment_role(s) for s in range(SEGMENTS_PER_STITCH))
+    roles = tuple(segment_role(s // per) for s in range(SEGMENTS_PER_STITCH * per))
     params = {"knit": spec.to_dict(), "layout": stitch_layout(spec), "segment_roles": roles}
+    if relaxed is not None:
+        params["relax"] = relaxed.summary()
     return ClothTile(kind="knit", period=period, yarns=curves, strands=tuple(strands),
                      material_names=_material_names(spec), name=name, params=params)

@@ -20,6 +20,7 @@ import numpy as np
 
 from ..core.errors import InputError
 from ..core.limits import MAX_COORDINATE, MAX_MATERIALS, MAX_MESH_FACES, MAX_MESH_VERTICES, MIN_EXTENT
+from .sections import YarnSection
 
 
 def _frozen(a, dtype, shape_tail, what: str) -> np.ndarray:
@@ -73,6 +74,12 @@ def _shift(shift, what: str):
     return _optional_vector(shift, 3, False, what, "shift", "three numbers")
 
 
+def _section(section, what: str):
+    if section is not None and not isinstance(section, YarnSection):
+        raise InputError(f"{what}: section must be a YarnSection or None, got {type(section).__name__}")
+    return section
+
+
 @dataclass(frozen=True, eq=False)
 class YarnCurve:
     """A yarn centreline: consecutive cubic Bézier segments.
@@ -93,6 +100,9 @@ class YarnCurve:
         For a periodic yarn, the curve continues as ``control + shift`` after
         its last point: ``control[-1, 3] == control[0, 0] + shift``. None for
         an open curve (ends are capped).
+    section : YarnSection or None
+        Flattened cross-section (:mod:`.sections`); ``radius`` is then the
+        equivalent radius (the round section of the same area). None: round.
     """
 
     control: np.ndarray
@@ -100,6 +110,7 @@ class YarnCurve:
     yarn: int
     materials: np.ndarray
     shift: Optional[np.ndarray] = None
+    section: Optional[YarnSection] = None
 
     def __post_init__(self):
         c = _bounded(_frozen(self.control, np.float64, (4, 3), f"yarn {self.yarn} control points"),
@@ -116,6 +127,7 @@ class YarnCurve:
         object.__setattr__(self, "radius", r)
         object.__setattr__(self, "yarn", int(self.yarn))
         object.__setattr__(self, "shift", _shift(self.shift, f"yarn {self.yarn}"))
+        _section(self.section, f"yarn {self.yarn}")
 
     @property
     def n_segments(self) -> int:
@@ -143,6 +155,10 @@ class Strand:
         as ``points + shift``, and ``points[-1] + (points[1] - points[0])``
         is close to ``points[0] + shift`` (the last point is *not* repeated).
         None for an open strand (a fly-away fibre), whose tube is capped.
+    section : YarnSection or None
+        Flattened cross-section of the tube (``radius`` the equivalent
+        radius), oriented by :func:`~precompute.geometry.frames.flat_frames`;
+        None: round.
     """
 
     points: np.ndarray
@@ -150,6 +166,7 @@ class Strand:
     material: int
     yarn: int
     shift: Optional[np.ndarray] = None
+    section: Optional[YarnSection] = None
 
     def __post_init__(self):
         p = _bounded(_frozen(self.points, np.float64, (3,), f"strand of yarn {self.yarn}"),
@@ -167,6 +184,7 @@ class Strand:
         object.__setattr__(self, "material", int(self.material))
         object.__setattr__(self, "yarn", int(self.yarn))
         object.__setattr__(self, "shift", _shift(self.shift, f"strand of yarn {self.yarn}"))
+        _section(self.section, f"strand of yarn {self.yarn}")
 
 
 @dataclass(frozen=True, eq=False)

@@ -6,7 +6,7 @@ import numpy as np
 
 from ..core.errors import InputError
 from ..core.limits import MAX_MESH_FACES, MAX_MESH_VERTICES
-from .frames import frames
+from .frames import flat_frames, frames
 from .tile import ClothTile, MeshTile, Strand
 
 __all__ = ["tube_mesh", "cloth_mesh"]
@@ -19,7 +19,12 @@ def tube_mesh(strands, *, sides: int = 8, period=None, material_names=(), name: 
 
     Each strand of P points becomes rings of ``sides`` vertices (radius the
     strand's, oriented by its rotation-minimizing frame), joined by quads
-    split into two triangles, counter-clockwise seen from outside.
+    split into two triangles, counter-clockwise seen from outside. A strand
+    with a flattened ``section`` gets rings of that outline instead
+    (:meth:`~precompute.geometry.sections.YarnSection.boundary`, same
+    area as the round ring's circle; a profiled section's aspect at every
+    point, :meth:`~precompute.geometry.sections.YarnSection.rings`), in the flat frame of
+    :func:`~precompute.geometry.frames.flat_frames`.
 
     * Open strands (``shift`` None) are closed by a fan cap at each end
       around a centre vertex: each tube is a closed 2-manifold.
@@ -90,6 +95,8 @@ def tube_mesh(strands, *, sides: int = 8, period=None, material_names=(), name: 
             t, n, b, length, s = frames(pts, sh)
             radial = cs[None, None, :, None] * n[:, :, None] + sn[None, None, :, None] * b[:, :, None]
             ring = pts[:, :, None] + rad[:, None, None, None] * radial  # (K,P,S,3)
+            for k in np.flatnonzero([strands[i].section is not None for i in idx]):
+                ring[k], radial[k] = _flat_ring(strands[idx[k]], pts[k], t[k], n[k], theta)
             if per:
                 ring = np.concatenate([ring, ring[:, :1] + sh[:, None, None]], axis=1)
                 radial = np.concatenate([radial, radial[:, :1]], axis=1)
@@ -138,6 +145,15 @@ def tube_mesh(strands, *, sides: int = 8, period=None, material_names=(), name: 
             UV[frow] = uvt
             FM[frow] = np.array([strands[j].material for j in idx])[:, None]
     return MeshTile(V, F, period, FM, NR.astype(np.float32), UV, tuple(material_names), name)
+
+
+def _flat_ring(strand: Strand, pts, t, n, theta):
+    """Rings ``(P,S,3)`` and outward normals ``(P,S,3)`` of a strand with a flattened section."""
+    w, u = flat_frames(t, n)
+    xy, nxy = strand.section.rings(theta, strand.radius, len(pts))  # (P,S,2) each, the aspect at every point
+    ring = pts[:, None] + xy[:, :, :1] * w[:, None] + xy[:, :, 1:] * u[:, None]
+    normal = nxy[:, :, :1] * w[:, None] + nxy[:, :, 1:] * u[:, None]
+    return ring, normal
 
 
 def cloth_mesh(tile: ClothTile, sides: int = 8) -> MeshTile:

@@ -19,6 +19,18 @@ length of one period), is rounded to the nearest whole number, and to at
 least one turn when the asked twist is non-zero, so every strand closes up
 onto itself shifted by the period. Open curves use the twist as given.
 
+Flattened sections
+------------------
+A yarn curve with a :class:`~precompute.geometry.sections.YarnSection`
+(``curve.section``) is swept as a round one, then every ply and fibre point
+is moved into the flattened section by
+:meth:`~precompute.geometry.sections.YarnSection.map_disk`, in the flat frame
+of the yarn centreline (:func:`~precompute.geometry.frames.flat_frames`):
+the plies and fibres keep their order and their share of the section, and
+an elliptical section keeps their density exactly (the map has determinant
+1). Solid yarns and solid plies become strands with the section (elliptical
+or lenticular tubes); fibres stay round.
+
 Materials
 ---------
 A strand has one material id. The yarn curve carries one id per Bézier
@@ -43,7 +55,8 @@ from ..core.limits import MAX_STRAND_POINTS
 from ..core.schema import OptionalRecord, param
 from ..core.vectors import unit_rows
 from .bezier import bezier_eval
-from .frames import frames
+from .frames import flat_frames, frames
+from .sections import YarnSection
 from .tile import Strand, YarnCurve
 
 __all__ = [
@@ -158,6 +171,9 @@ def _sample_curve(curve: YarnCurve, step: float, extra_turns: float, copies: int
     edge_mat : (E,) int32 material of each edge (E = P periodic, P - 1 open)
     length : float
         Arc length of one period (periodic) or of the curve (open).
+    u : (P,) float64
+        Knot parameter of each point (segment index + Bézier parameter; a
+        profiled section's :meth:`~precompute.geometry.sections.YarnSection.aspect_at`).
 
     ``copies`` polylines of P points each will be swept from it (plies ×
     fibres): :func:`_check_points` refuses too many before anything is built.
@@ -198,7 +214,8 @@ def _sample_curve(curve: YarnCurve, step: float, extra_turns: float, copies: int
     ends = np.concatenate([s[1:], [length]]) if periodic else s[1:]
     mid = 0.5 * (s[: len(ends)] + ends)
     seg = np.clip(np.searchsorted(seg_start, mid, side="right") - 1, 0, S - 1)
-    return s, pts, mats[seg].astype(np.int32), length
+    knot = np.concatenate([np.arange(S * _DENSE) / _DENSE, [float(S)]])
+    return s, pts, mats[seg].astype(np.int32), length, np.interp(s, cum, knot)
 
 
 # --------------------------------------------------------------------------
@@ -316,7 +333,7 @@ def _sweep_points(curve: YarnCurve, spec: YarnSpec):
     tw = max(twists)
     if tw > 0:
         step = min(step, 1.0 / (tw * spec.samples_per_turn))
-    s, pts, edge_mat, length = _sample_curve(curve, step, 0, copies=spec.plies * max(nf, 1))
+    s, pts, edge_mat, length, u = _sample_curve(curve, step, 0, copies=spec.plies * max(nf, 1))
     sh = None if not periodic else np.asarray(curve.shift)[None]
     t, n, b, L, s_f = frames(pts[None], sh)
     t, n, b = t[0], n[0], b[0]
@@ -328,7 +345,7 @@ def _sweep_points(curve: YarnCurve, spec: YarnSpec):
     else:
         plies = pts[None]
     if nf == 0:
-        return plies, rp, (s, pts, t, n, b, length, edge_mat)
+        return _flatten(curve, plies, pts, t, n, u), rp, (s, pts, t, n, b, length, edge_mat, u)
     offs, rf = fibre_offsets(spec, rp)
     nply = len(plies)
     shp = None if not periodic else np.repeat(sh, nply, axis=0)
@@ -345,11 +362,24 @@ def _sweep_points(curve: YarnCurve, spec: YarnSpec):
     ph = th0[None, :, None] + 2 * np.pi * rates[:, None, None] * s2[:, None, :]  # (nply, F, P)
     fib = (plies[:, None] + rho[None, :, None, None] *
            (np.cos(ph)[..., None] * n2[:, None] + np.sin(ph)[..., None] * b2[:, None]))
-    return fib.reshape(-1, len(s), 3), rf, (s, pts, t, n, b, length, edge_mat)
+    return _flatten(curve, fib.reshape(-1, len(s), 3), pts, t, n, u), rf, (s, pts, t, n, b, length, edge_mat, u)
+
+
+def _flatten(curve: YarnCurve, lines, pts, t, n, knot):
+    """Move swept points ``lines (M,P,3)`` around centreline ``pts (P,3)`` at knot parameters ``knot (P,)``
+    into the curve's section (its aspect there)."""
+    if curve.section is None:
+        return lines
+    w, u = flat_frames(t, n)
+    v = lines - pts[None]
+    e = curve.section.aspect_at(knot)[None] if curve.section.profile else None
+    x, y = curve.section.map_disk(np.sum(v * w[None], -1), np.sum(v * u[None], -1), curve.radius, e)
+    along = np.sum(v * t[None], -1)
+    return pts[None] + x[..., None] * w[None] + y[..., None] * u[None] + along[..., None] * t[None]
 
 
 def _flyaways(curve: YarnCurve, spec: YarnSpec, fibre_r: float, centre):
-    s, pts, t, n, b, length, edge_mat = centre
+    s, pts, t, n, b, length, edge_mat, knot = centre
     count = int(round(spec.flyaways * length))
     _check_points(curve, 6 * count)
     if count == 0:
@@ -365,7 +395,7 @@ def _flyaways(curve: YarnCurve, spec: YarnSpec, fibre_r: float, centre):
     # Nearest centreline sample (frames are smooth at the sampling rate).
     idx = np.clip(np.searchsorted(s, at) - 1, 0, len(s) - 1)
     radial = np.cos(phi)[:, None] * n[idx] + np.sin(phi)[:, None] * b[idx]
-    start = pts[idx] + (R - fibre_r) * radial
+    start = _flatten(curve, (pts[idx] + (R - fibre_r) * radial)[None], pts[idx], t[idx], n[idx], knot[idx])[0]
     d = unit_rows(np.cos(elev)[:, None] * radial + (sign * np.sin(elev))[:, None] * t[idx])
     q = np.linspace(0.0, 1.0, 6)
     bend = unit_rows(curl - np.sum(curl * d, axis=1, keepdims=True) * d)
@@ -400,10 +430,20 @@ def sweep(curve: YarnCurve, spec: Optional[YarnSpec] = None) -> list:
     lines, radius, centre = _sweep_points(curve, spec)
     edge_mat = centre[6]
     shift = None if curve.shift is None else np.asarray(curve.shift)
+    section = curve.section if spec.n_fibres == 0 else None  # solid yarns and plies keep the section
     out = []
-    for line in lines:
-        for pts, mat, sh in _split(line, edge_mat, shift):
-            out.append(Strand(pts, radius, mat, curve.yarn, sh))
+    if section is not None and section.profile:
+        # The strand's section follows the yarn's aspect at its points: split the aspect with the points.
+        e = section.aspect_at(centre[7])
+        sh4 = None if shift is None else np.append(shift, 0.0)
+        for line in lines:
+            for pe, mat, sh in _split(np.column_stack([line, e]), edge_mat, sh4):
+                out.append(Strand(pe[:, :3], radius, mat, curve.yarn, None if sh is None else sh[:3],
+                                  YarnSection.along(section.shape, pe[:, 3])))
+    else:
+        for line in lines:
+            for pts, mat, sh in _split(line, edge_mat, shift):
+                out.append(Strand(pts, radius, mat, curve.yarn, sh, section))
     fr = spec.fibre_radius * ply_radius(curve.radius, spec.plies)
     out += _flyaways(curve, spec, fr, centre)
     return out

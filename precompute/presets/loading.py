@@ -8,6 +8,7 @@ from pathlib import Path
 from ..core.errors import InputError, PresetError
 from ..core.limits import MAX_PRESET_BYTES, check_file_size, check_nesting
 from ..core.schema import did_you_mean
+from .drafts import wif_preset
 from .preset import Preset
 from .validation import from_dict
 
@@ -26,7 +27,9 @@ def load(path) -> Preset:
     ----------
     path : str or os.PathLike
         A ``.toml`` preset. Relative image paths inside it are resolved
-        against its folder.
+        against its folder. A ``.wif`` weaving draft gives the weave preset
+        of :func:`~precompute.presets.drafts.wif_preset` (materials from its
+        colours, its thread spacing or default counts).
 
     Returns
     -------
@@ -44,6 +47,12 @@ def load(path) -> Preset:
     """
     p = Path(path)
     where = str(p)
+    if p.suffix.lower() == ".wif":
+        try:
+            data = wif_preset(p)
+        except InputError as exc:
+            raise PresetError(where, [str(exc).removeprefix(f"{where}: ")]) from None
+        return from_dict(data, where, base_dir=p.parent)
     try:
         check_file_size(p, MAX_PRESET_BYTES, "preset")
         raw = p.read_bytes()

@@ -12,11 +12,14 @@ import numpy as np
 from ..core.errors import InputError
 from ..geometry.heightfields import HeightfieldTile
 from ..geometry.knit import KnitSpec, build_knit
+from ..geometry.textile import TextileReport, textile_report
 from ..geometry.tile import ClothTile, MeshTile
 from ..geometry.weave import WeaveSpec, build_weave
 from ..geometry.yarn import YarnSpec
 from ..surfaces.heightfield import heightfield_mesh
+from ..volume.settings import VolumeSettings
 from .records import BakeSettings, HeightfieldSpec, MeshSettings, TileFileSpec
+from .textile import TextileSpec
 
 __all__ = ["SCHEMA_VERSION", "KINDS", "Preset", "heightfield_mesh_tile"]
 
@@ -56,6 +59,13 @@ class Preset:
     tile : TileFileSpec or None
         The mesh file of a ``[tile]`` preset (any periodic mesh, e.g. one
         modelled and edited in Blender).
+    textile : TextileSpec or None
+        The textile keys of a weave or knit preset in textile units (counts,
+        tex, fibre; :mod:`.textile`): its lengths are metres. None: the
+        lengths are tile units as given.
+    volume : VolumeSettings or None
+        The ``[volume]`` table of a weave or knit preset (thesis 9, the knit
+        volume); None when the preset has none (the defaults are used).
 
     Exactly one of ``heightfield``, ``weave``, ``knit``, ``tile`` is set.
     """
@@ -71,6 +81,8 @@ class Preset:
     yarn: Optional[YarnSpec] = None
     mesh_settings: Optional[MeshSettings] = None
     tile_file: Optional[TileFileSpec] = None
+    textile: Optional[TextileSpec] = None
+    volume: Optional[VolumeSettings] = None
 
     def __post_init__(self):
         object.__setattr__(self, "materials", tuple(self.materials))
@@ -96,6 +108,13 @@ class Preset:
     def kind(self) -> str:
         """``"heightfield"``, ``"weave"``, ``"knit"`` or ``"tile"``: which geometry table the preset has."""
         return next(k for k in KINDS if self._table(k) is not None)
+
+    @property
+    def units(self) -> Optional[str]:
+        """``"m"`` when the preset's lengths are metres (textile units, or ``[tile] units``), else None (unnamed)."""
+        if self.tile_file is not None:
+            return self.tile_file.units
+        return None if self.textile is None else self.textile.units
 
     @property
     def material_names(self) -> tuple:
@@ -160,6 +179,37 @@ class Preset:
             cloth = self.cloth()
         return self.mesh_settings.mesh(cloth)
 
+    def textile_report(self, cloth: Optional[ClothTile] = None, mesh: Optional[MeshTile] = None, *,
+                       resolution: int = 128) -> TextileReport:
+        """Cover, crimp, yarn aspect, loop length, tightness and areal density of a weave or knit preset.
+
+        Parameters
+        ----------
+        cloth : ClothTile, optional
+            The preset's :meth:`cloth`, when already built.
+        mesh : MeshTile, optional
+            The mesh to measure the cover on (default: the cloth's tubes,
+            16 sides).
+        resolution : int
+            Rays per side of the cover grids.
+
+        Returns
+        -------
+        TextileReport
+            Areal density and tightness factor only for presets in textile units.
+
+        Raises
+        ------
+        InputError
+            A heightfield or mesh-file preset (no yarns to measure).
+        """
+        if self.weave is None and self.knit is None:
+            raise InputError(f"preset {self.name!r} is a {self.kind} preset: the textile figures need yarns "
+                             f"(a weave or knit preset)")
+        cloth = self.cloth() if cloth is None else cloth
+        tex = None if self.textile is None else self.textile.tex_by_yarn(cloth)
+        return textile_report(cloth, tex=tex, units=self.units, resolution=resolution, mesh=mesh)
+
     def to_dict(self) -> dict:
         """Every setting, defaults included, as TOML/JSON types; ``from_dict(p.to_dict()) == p``.
 
@@ -174,7 +224,14 @@ class Preset:
         else:
             out[self.kind] = getattr(self, self.kind).to_dict()
             out["yarn"] = {k: v for k, v in self.yarn.to_dict().items() if v is not None}
+            if self.textile is not None:  # the counts as given, not the lengths they stand for
+                for key in self.textile.replaces():
+                    out[self.kind].pop(key, None)
+                for table, values in self.textile.tables().items():
+                    out[table].update(values)
             out["mesh"] = self.mesh_settings.to_dict()
+        if self.volume is not None:  # only presets with a [volume] table: the others keep their digests
+            out["volume"] = self.volume.to_dict()
         out["materials"] = [m.to_dict() for m in self.materials]
         out["bake"] = self.bake.to_dict()
         return out

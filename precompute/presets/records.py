@@ -117,6 +117,14 @@ class BakeSettings(Record):
         Light-direction regions K of a heightfield bundle's indirect light
         (``scatter_regions`` product), >= 1; left out of :meth:`to_dict` at
         its default (9).
+    volume : bool
+        Weave and knit presets: also bake the knit volume (``volume``
+        product, thesis 9) with the ``[volume]`` table's settings; left out
+        of :meth:`to_dict` when false.
+    svbrdf : bool
+        Mesh presets: also acquire and fit the SVBRDF (``svbrdf`` product,
+        thesis 8; 32² points, 32 views × 32 lights, 2 lobes); left out of
+        :meth:`to_dict` when false.
     """
 
     _label = "bake settings"
@@ -142,11 +150,13 @@ class BakeSettings(Record):
                                 doc="shadow-fraction regions K (mesh presets)")
     scatter_regions: int = param(9, kind="integer", lo=1, hi=MAX_DIRECTIONS,
                                  doc="light-direction regions of the indirect light (heightfield presets)")
+    volume: bool = param(False, kind="boolean", doc="also bake the knit volume (thesis 9; knit and weave presets)")
+    svbrdf: bool = param(False, kind="boolean", doc="also fit the SVBRDF (thesis 8; mesh presets)")
 
     #: Settings only one kind of bake uses (mesh: BTF sizes, shadow regions; heightfield: scatter regions);
     #: :meth:`to_dict` leaves them out at their defaults, so existing presets keep their digests.
     MESH_ONLY = {"btf_views": 40, "btf_lights": 40, "btf_resolution": 64, "shadow_regions": 32,
-                 "scatter_regions": 9}
+                 "scatter_regions": 9, "volume": False, "svbrdf": False}
 
     def to_dict(self) -> dict:
         """Field values as plain TOML/JSON types, mesh-only settings left out at their defaults."""
@@ -282,12 +292,16 @@ class TileFileSpec:
         resolved against the preset's folder).
     period : tuple of float or None
         ``(px, py)``; None takes the period recorded in the file.
+    units : str or None
+        ``"m"`` when the mesh's coordinates are metres (a tile modelled at
+        its real size, e.g. from a preset in textile units); None: unnamed.
 
     The faces' material ids index ``[[materials]]``.
     """
 
     file: str
     period: Optional[tuple] = None
+    units: Optional[str] = None
 
     def mesh(self, name: str, material_names=()) -> MeshTile:
         """Read the mesh; its materials named after ``[[materials]]`` (the file's names otherwise).
@@ -312,4 +326,6 @@ class TileFileSpec:
         out = {"file": self.file}
         if self.period is not None:
             out["period"] = list(self.period)
+        if self.units is not None:
+            out["units"] = self.units
         return out

@@ -13,18 +13,22 @@ from ..core.limits import MAX_MATERIALS, MAX_NESTING, nesting_depth
 from ..core.schema import Rule, coerce, describe, did_you_mean, record_problems
 from ..geometry.heightfields import GENERATORS, image_info, material_count
 from ..geometry.knit import KnitSpec
-from ..geometry.weave import WeaveSpec, build_weave
+from ..geometry.weave import WeaveSpec, weave_skeleton
 from ..geometry.yarn import YarnSpec
+from ..volume.chart import read_chart
+from ..volume.settings import VolumeSettings
+from .drafts import apply_wif, draft_materials
 from .preset import KINDS, SCHEMA_VERSION, Preset
 from .records import (EXTENT_RULE, RESOLUTION_MAX, RESOLUTION_MIN, RESOLUTION_RULE, BakeSettings, HeightfieldSpec,
                       MaterialSpec, MeshSettings, TileFileSpec)
+from .textile import split
 
 __all__ = ["NAME_PATTERN", "from_dict"]
 
 #: What a preset's ``name`` must look like.
 NAME_PATTERN = re.compile(r"[a-z0-9][a-z0-9_-]*\Z")
 _TOP_KEYS = ("schema", "name", "description", "heightfield", "weave", "knit", "tile", "yarn", "mesh", "materials",
-             "bake")
+             "bake", "volume")
 _HEIGHTFIELD_KEYS = ("generator", "resolution", "extent", "periodic")
 
 
@@ -89,21 +93,35 @@ def from_dict(data, path: str = "<preset>", *, base_dir=None) -> Preset:
         heightfield, generator = _heightfield(data["heightfield"], problems, Path(base_dir))
         if generator is not None:
             used = (material_count(generator) - 1, f"generator {generator!r}")
-    if "weave" in kinds:
-        weave, used = _weave(data["weave"], problems)
-    if "knit" in kinds:
-        knit, used = _knit(data["knit"], problems)
+    tables = {k: data[k] for k in ("yarn", "mesh") if k in data}
+    textile, draft = None, None
+    for k in ("weave", "knit"):
+        if k not in kinds:
+            continue
+        table = data[k]
+        if k == "weave":
+            table, draft, ps = apply_wif(table, Path(base_dir))
+            problems += ps
+        yarn_table = tables.get("yarn") if isinstance(tables.get("yarn"), Mapping) else None
+        textile, table, rest, ps = split(k, table, yarn_table)
+        problems += ps
+        if yarn_table is not None:
+            tables["yarn"] = rest
+        if k == "weave":
+            weave, used = _weave(table, problems)
+        else:
+            knit, used = _knit(table, problems)
     tile_file = _tile_file(data["tile"], problems, Path(base_dir)) if "tile" in kinds else None
     for key, cls in (("yarn", YarnSpec), ("mesh", MeshSettings)):
-        if key not in data:
+        if key not in tables:
             continue
         if kind in ("heightfield", "tile") or kind is None:
             problems.append(f"{key}: a [{key}] table belongs to [weave] and [knit] presets"
                             + (f", not to [{kind}] ones" if kind is not None else ""))
-        elif not isinstance(data[key], Mapping):
-            problems.append(f"{key}: expected a table, got {describe(data[key])}")
+        elif not isinstance(tables[key], Mapping):
+            problems.append(f"{key}: expected a table, got {describe(tables[key])}")
         else:
-            values, ps = record_problems(cls, data[key], key)
+            values, ps = record_problems(cls, tables[key], key)
             problems += ps
             if not ps:
                 obj = cls(**values)
@@ -113,13 +131,16 @@ def from_dict(data, path: str = "<preset>", *, base_dir=None) -> Preset:
                     mesh = obj
     if weave is not None and len(kinds) == 1:
         # The yarns must not interpenetrate (a strong crimp with thick yarns); building
-        # the bare centrelines is cheap.
+        # the bare centrelines (not relaxed) is cheap.
         try:
-            build_weave(weave, None, name="check")
+            weave_skeleton(weave)
         except InputError as exc:
             problems.append(str(exc))
 
-    materials = _materials(data.get("materials", None), "materials" in data, problems)
+    if draft is not None and "materials" not in data:
+        materials = _materials(draft_materials(draft), True, problems)
+    else:
+        materials = _materials(data.get("materials", None), "materials" in data, problems)
     if used is not None and materials is not None:
         # Checked even when the rest of the tile table is broken: the ids are known.
         top, what = used
@@ -137,13 +158,52 @@ def from_dict(data, path: str = "<preset>", *, base_dir=None) -> Preset:
         bake_values, ps = record_problems(BakeSettings, data["bake"], "bake")
         problems += ps
 
+    volume = _volume(data, kind, bake_values, Path(base_dir), problems, materials)
+    if (bake_values or {}).get("svbrdf") and kind == "heightfield":
+        problems.append("bake.svbrdf: the SVBRDF is acquired from a mesh tile (thesis 8): it belongs to [weave], "
+                        "[knit] or [tile] presets, not to [heightfield] ones")
     if problems:
         raise PresetError(path, problems)
     bake = BakeSettings(**bake_values)
-    return Preset(schema, name, description, heightfield, tuple(materials), bake, weave, knit, yarn, mesh, tile_file)
+    return Preset(schema, name, description, heightfield, tuple(materials), bake, weave, knit, yarn, mesh, tile_file,
+                  textile, volume)
 
 
-_TILE_KEYS = ("file", "period")
+def _volume(data: Mapping, kind, bake_values, base_dir: Path, problems: list,
+            materials) -> Optional[VolumeSettings]:
+    """The ``[volume]`` table (knit volumes, thesis 9): a chart path resolved against the preset's folder and
+    read against the palette of ``[[materials]]``."""
+    wants = bool((bake_values or {}).get("volume"))
+    if ("volume" in data or wants) and kind in ("heightfield", "tile"):
+        what = "[volume] table" if "volume" in data else "bake.volume"
+        problems.append(f"volume: a knit volume is built from yarns: the {what} belongs to [knit] (or [weave]) "
+                        f"presets, not to [{kind}] ones")
+        return None
+    if "volume" not in data:
+        return None
+    if not isinstance(data["volume"], Mapping):
+        problems.append(f"volume: expected a table, got {describe(data['volume'])}")
+        return None
+    values, ps = record_problems(VolumeSettings, data["volume"], "volume")
+    problems += ps
+    if ps:
+        return None
+    if values.get("chart"):
+        if kind != "knit":
+            problems.append(f"volume.chart: a stitch colour chart belongs to [knit] presets, not to [{kind}] ones")
+            return None
+        chart = Path(values["chart"]).expanduser()
+        values["chart"] = str(chart if chart.is_absolute() else (base_dir / chart))
+        if materials is not None:
+            try:
+                read_chart(values["chart"], palette=[m.albedo for m in materials], names=[m.name for m in materials])
+            except InputError as exc:
+                problems.append(f"volume.chart: {exc}")
+                return None
+    return VolumeSettings(**values)
+
+
+_TILE_KEYS = ("file", "period", "units")
 
 
 def _tile_file(table: Mapping, problems: list, base_dir: Path) -> Optional[TileFileSpec]:
@@ -170,9 +230,13 @@ def _tile_file(table: Mapping, problems: list, base_dir: Path) -> Optional[TileF
     if "period" in table:
         period, ps = coerce(EXTENT_RULE, table["period"])
         problems += [f"tile.period{sub}: {msg}" for sub, msg in ps]
+    units = None
+    if "units" in table:
+        units, ps = coerce(Rule("choice", choices=("m",)), table["units"])
+        problems += [f"tile.units: {msg}" for _, msg in ps]
     if len(problems) > start:
         return None
-    return TileFileSpec(file, None if period is None else tuple(float(v) for v in period))
+    return TileFileSpec(file, None if period is None else tuple(float(v) for v in period), units)
 
 
 def _weave(table: Mapping, problems: list):

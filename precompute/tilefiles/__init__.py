@@ -17,7 +17,10 @@ conventions are documented in ``docs/tile-files.md``):
   (``period`` is ``null`` for an isolated mesh) that gives the period and the
   material id of every ``usemtl`` name.
 * **Strands JSON**: ``{"period": [px, py], "strands": [{"points": [[x, y, z],
-  …], "radius": r, "material": k, "yarn": j}, …]}``.
+  …], "radius": r, "material": k, "yarn": j, "shift": [sx, sy, 0] | "closed":
+  bool}, …]}``.
+* **WIF** weaving drafts (read only): threading, tie-up, treadling or
+  liftplan and thread colours → an interlacing matrix (:func:`read_wif`).
 
 Every writer is atomic: the bytes go to a temporary sibling that is renamed
 over the target at the end, so a failure leaves nothing (and no half file).
@@ -25,7 +28,8 @@ over the target at the end, so a failure leaves nothing (and no half file).
 gives the same bytes.
 
 Modules: :mod:`.meshes` (by suffix), :mod:`.ply`, :mod:`.obj`,
-:mod:`.strands`, :mod:`.staging` (atomic writes), :mod:`.conventions`.
+:mod:`.strands`, :mod:`.wif`, :mod:`.staging` (atomic writes),
+:mod:`.reading` (size-checked reads), :mod:`.conventions`.
 """
 
 from .meshes import MESH_SUFFIXES, read_mesh, write_mesh
@@ -33,6 +37,7 @@ from .obj import obj_bytes, sidecar_path, write_obj
 from .ply import ply_bytes, write_ply
 from .staging import Staging
 from .strands import CURVE_SAMPLES, StrandSet, read_strands_json, strands_bytes, strands_document, write_strands_json
+from .wif import WifDraft, parse_wif, read_wif
 
 __all__ = [
     "Staging",
@@ -48,6 +53,9 @@ __all__ = [
     "strands_bytes",
     "write_strands_json",
     "read_strands_json",
+    "WifDraft",
+    "parse_wif",
+    "read_wif",
     "MESH_SUFFIXES",
     "CURVE_SAMPLES",
 ]

@@ -6,11 +6,12 @@ from pathlib import Path
 from typing import Optional
 
 from ..core.errors import InputError
-from ..core.limits import MAX_TILE_FILE_BYTES, check_file_size
+from ..core.limits import MAX_TILE_FILE_BYTES
 from ..geometry.tile import MeshTile
 from .conventions import MalformedFile
 from .obj import parse_obj, write_obj
 from .ply import parse_ply, write_ply
+from .reading import read_limited
 
 __all__ = ["MESH_SUFFIXES", "read_mesh", "write_mesh"]
 
@@ -65,13 +66,7 @@ def read_mesh(path, period=None, *, name: Optional[str] = None) -> MeshTile:
     suffix = path.suffix.lower()
     if suffix not in MESH_SUFFIXES:
         raise InputError(f"{path}: unknown mesh format {suffix or '(no suffix)'!r}; use .ply or .obj")
-    check_file_size(path, MAX_TILE_FILE_BYTES, "mesh file")
-    try:
-        data = path.read_bytes()
-    except FileNotFoundError:
-        raise InputError(f"{path}: no such file") from None
-    except OSError as exc:
-        raise InputError(f"{path}: cannot read the file: {exc.strerror}") from None
+    data = read_limited(path, MAX_TILE_FILE_BYTES, "mesh file")
     try:
         if suffix == ".ply":
             parts = parse_ply(data)

@@ -78,16 +78,25 @@ def test_every_bundled_preset_loads_and_builds(path):
 def test_the_shipped_weaves_and_knits_are_what_they_say():
     get = {p.stem: presets.load(p) for p in MESH_PRESETS}
     assert get["plain-weave-cotton"].weave.pattern == ((1, 0), (0, 1))
-    assert get["denim-twill"].weave.pattern == ((1, 1, 0, 0), (0, 1, 1, 0), (0, 0, 1, 1), (1, 0, 0, 1))
-    indigo, white = get["denim-twill"].materials
+    denim = get["denim-twill"]
+    assert denim.weave.pattern == ((1, 1, 1, 0), (0, 1, 1, 1), (1, 0, 1, 1), (1, 1, 0, 1))  # 3/1: warp-faced
+    indigo, white = denim.materials
     assert indigo.albedo[2] > 2 * indigo.albedo[0] and min(white.albedo) > 0.7
+    # Textile units: 26 ends/cm × 18 picks/cm of 70 / 50 tex cotton, in metres.
+    assert denim.units == "m" and denim.weave.warp_spacing == pytest.approx(0.01 / 26, rel=1e-5)
+    assert denim.weave.weft_spacing == pytest.approx(0.01 / 18, rel=1e-5)  # 6 significant digits
+    assert denim.textile.family_tex("warp") == 70 and denim.textile.family_tex("weft") == 50
     satin = np.array(get["satin-5"].weave.pattern)
     assert satin.shape == (5, 5) and np.all(satin.sum(0) == 1) and np.all(satin.sum(1) == 1)
-    assert {n: get[n].knit.stitch for n in ("jersey-wool", "rib-1x1", "purl", "garter")} == {
-        "jersey-wool": "jersey", "rib-1x1": "rib1x1", "purl": "purl", "garter": "garter"}
-    for p in get.values():
-        if p.weave is not None:
-            assert p.weave.warp_spacing == p.weave.weft_spacing == 0.5
+    assert {n: get[n].knit.stitch for n in ("jersey-wool", "rib-1x1", "purl", "garter", "chunky-knit",
+                                            "fine-jersey")} == {
+        "jersey-wool": "jersey", "rib-1x1": "rib1x1", "purl": "purl", "garter": "garter", "chunky-knit": "jersey",
+        "fine-jersey": "jersey"}
+    # Every shipped weave and knit is in textile units; the chunky knit's stitch is 5× the fine one's.
+    assert all(p.units == "m" for p in get.values() if p.kind in ("weave", "knit"))
+    assert get["chunky-knit"].knit.stitch_width > 5 * get["fine-jersey"].knit.stitch_width
+    gauze = get["gauze"].weave
+    assert 2 * gauze.warp_radius / gauze.warp_spacing < 0.2  # open: the yarns cover a fraction of the cloth
 
 
 # --------------------------------------------------------------------------- model
@@ -111,7 +120,8 @@ def test_model_writes_mesh_strands_and_heightfield(tmp_path, capsys, path):
     assert set(doc) == {"period", "strands"} and doc["period"] == cloth.period.tolist()
     assert len(doc["strands"]) == len(cloth.strands)
     for entry in doc["strands"]:
-        assert set(entry) == {"points", "radius", "material", "yarn"}
+        assert set(entry) - {"section"} == {"points", "radius", "material", "yarn",
+                                            "shift" if "shift" in entry else "closed"}
         assert np.array(entry["points"]).shape[1] == 3 and entry["radius"] > 0
         assert 0 <= entry["material"] < len(preset.materials)
     hf = read_image(str(exr))

@@ -436,7 +436,8 @@ def test_every_problem_in_one_file_is_reported_together(tmp_path):
 
 # --------------------------------------------------------------------------- mesh presets: [weave], [knit], [yarn], [mesh]
 
-MESH_PRESETS = ("plain-weave-cotton", "denim-twill", "satin-5", "jersey-wool", "rib-1x1", "purl", "garter")
+MESH_PRESETS = ("plain-weave-cotton", "denim-twill", "satin-5", "gauze", "jersey-wool", "rib-1x1", "purl", "garter",
+                "chunky-knit", "fine-jersey")
 
 
 def weave_doc(**overrides) -> dict:
@@ -470,8 +471,9 @@ def test_the_mesh_presets_are_shipped_and_heightfield_ones_kept():
     assert set(MESH_PRESETS) <= names
     kinds = {p.stem: presets.load(p).kind for p in BUNDLED}
     assert {kinds[n] for n in ("plain-weave", "weave-128", "corduroy", "plaid", "vgroove")} == {"heightfield"}
-    assert {n for n in MESH_PRESETS if kinds[n] == "weave"} == {"plain-weave-cotton", "denim-twill", "satin-5"}
-    assert {n for n in MESH_PRESETS if kinds[n] == "knit"} == {"jersey-wool", "rib-1x1", "purl", "garter"}
+    assert {n for n in MESH_PRESETS if kinds[n] == "weave"} == {"plain-weave-cotton", "denim-twill", "satin-5", "gauze"}
+    assert {n for n in MESH_PRESETS if kinds[n] == "knit"} == {"jersey-wool", "rib-1x1", "purl", "garter",
+                                                                "chunky-knit", "fine-jersey"}
 
 
 def test_weave_preset_defaults_round_trip_and_digest():

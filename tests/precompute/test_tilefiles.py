@@ -294,12 +294,14 @@ def test_strands_json_schema_and_round_trip(tmp_path):
     assert set(doc) == {"period", "strands"} and doc["period"] == [1.0, 1.0]
     assert len(doc["strands"]) == 2
     for entry, s in zip(doc["strands"], strands):
-        assert set(entry) == {"points", "radius", "material", "yarn"}
+        assert set(entry) == {"points", "radius", "material", "yarn", "shift" if s.shift is not None else "closed"}
         assert np.array_equal(np.array(entry["points"]), s.points)
         assert (entry["radius"], entry["material"], entry["yarn"]) == (s.radius, s.material, s.yarn)
+    assert doc["strands"][0]["shift"] == [0.0, 1.0, 0.0] and doc["strands"][1]["closed"] is False
     back = tilefiles.read_strands_json(path)
     assert np.array_equal(back.period, (1.0, 1.0))
     assert all(np.array_equal(a.points, b.points) for a, b in zip(back.strands, strands))
+    assert np.array_equal(back.strands[0].shift, (0.0, 1.0, 0.0)) and back.strands[1].shift is None
     assert path.read_bytes() == tilefiles.write_strands_json(tmp_path / "s2.json", tile).read_bytes()
 
 
@@ -320,7 +322,7 @@ def test_strands_json_of_a_tile_without_strands_samples_the_yarns(tmp_path):
     ('{"period": [1, 1], "strands": [{"points": [[0, 0, 0]], "radius": 0.1, "material": 0, "yarn": 0}]}',
      r"strands\[0\]: strand of yarn 0: needs at least 2 points"),
     ('{"period": [1, 1], "strands": [{"points": [[0, 0, 0], [1, 0, 0]], "radius": 0.1, "material": 0}]}',
-     "exactly points, radius, material, yarn"),
+     "must have points, radius, material, yarn"),
     ('{"period": [1, -1], "strands": []}', "period must be two positive numbers"),
     ("{not json", "not a JSON file"),
 ])
