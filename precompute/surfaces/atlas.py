@@ -98,7 +98,10 @@ def _xatlas_uv(mesh: MeshTile, resolution: int, gutter: int) -> np.ndarray:
     with deferred_cancel():  # an extension's import must not be split by a cancel
         import xatlas
 
-    v = mesh.vertices.astype(np.float32)
+    # xatlas welds vertices closer than 1e-4 and drops faces smaller than its own epsilons in absolute
+    # units: a tile in metres (a 0.8 mm knit stitch) collapses into no chart at all. The charts do not
+    # depend on the scale, so the mesh goes in as its tile size of 1.
+    v = ((mesh.vertices - mesh.vertices.min(axis=0)) / tile_scale(mesh)).astype(np.float32)
     f = mesh.faces.astype(np.uint32)
     tpu = 0.0
     for attempt in range(12):

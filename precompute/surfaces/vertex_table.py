@@ -18,23 +18,34 @@ from ..geometry.tile import MeshTile
 from .prepare import DEFAULT_TOL, any_tangent, edge_lengths, periodic_twins, prepare_mesh, ray_lift, tile_scale
 from .protocol import Surface
 
-__all__ = ["refine", "vertex_surface"]
+__all__ = ["edge_turns", "refine", "split_edges", "vertex_surface"]
 
 
-def refine(mesh: MeshTile, max_edge: float, *, max_rounds: int = 12) -> MeshTile:
-    """Split every edge longer than ``max_edge`` at its midpoint until none is.
+def refine(mesh: MeshTile, max_edge: Optional[float] = None, *, max_angle: Optional[float] = None,
+           max_vertices: Optional[int] = None, max_rounds: int = 12) -> MeshTile:
+    """Split edges at their midpoints until none is longer than ``max_edge`` or turns more than ``max_angle``.
 
     Splitting edges (not triangles) keeps the mesh free of T-junctions: each
     triangle is re-triangulated by how many of its edges were split (2, 3 or
     4 triangles). New vertices get the normalized mean normal of the edge's
     ends; per-corner UVs and face materials are carried over.
 
+    The *turn* of an edge is the angle between the smooth normals of its
+    ends: its length times the surface's curvature along it. Splitting by
+    turn is adaptive: around a thin yarn (curvature 1/r) the edges are split,
+    along it (nearly straight) they are not (docs/method.md, "Surface
+    sampling of mesh tiles").
+
     Parameters
     ----------
     mesh : MeshTile
         A prepared mesh (normals known).
-    max_edge : float
+    max_edge : float, optional
         Longest edge allowed, scene units.
+    max_angle : float, optional
+        Largest turn of an edge allowed, radians.
+    max_vertices : int, optional
+        Stop before a round that would take the mesh past this many vertices.
     max_rounds : int
         Cap on the rounds of splitting (each halves the longest edges).
 
@@ -42,21 +53,48 @@ def refine(mesh: MeshTile, max_edge: float, *, max_rounds: int = 12) -> MeshTile
     -------
     MeshTile
     """
-    if not (np.isfinite(max_edge) and max_edge > 0):
+    if max_edge is not None and not (np.isfinite(max_edge) and max_edge > 0):
         raise InputError(f"max_edge must be a positive length, got {max_edge!r}")
+    if max_angle is not None and not (np.isfinite(max_angle) and 0 < max_angle < np.pi):
+        raise InputError(f"max_angle must be an angle in (0, π) radians, got {max_angle!r}")
     v = mesh.vertices.copy()
     f = mesh.faces.copy()
     n = mesh.normals.astype(np.float64).copy()
     uv = None if mesh.uv is None else mesh.uv.astype(np.float64).copy()
     mat = mesh.face_material.copy()
     for _ in range(max_rounds):
-        lengths = edge_lengths(v, f)
-        if lengths.max() <= max_edge:
+        long = split_edges(v, f, n, max_edge, max_angle)
+        if not long.any():
             break
-        v, f, n, uv, mat = _split_round(v, f, n, uv, mat, lengths > max_edge)
+        if max_vertices is not None and len(v) + _unique_edges(f, long) > max_vertices:
+            break
+        v, f, n, uv, mat = _split_round(v, f, n, uv, mat, long)
     return MeshTile(vertices=v, faces=f, period=mesh.period, face_material=mat, normals=n.astype(np.float32),
                     uv=None if uv is None else uv.astype(np.float32), material_names=mesh.material_names,
                     name=mesh.name)
+
+
+def edge_turns(n: np.ndarray, f: np.ndarray) -> np.ndarray:
+    """(F,3) float64 angle in radians between the unit normals ``n`` (V,3) of the ends of edge k = (f[k], f[k+1])."""
+    nn = np.asarray(n, dtype=np.float64)
+    cos = np.stack([np.einsum("ij,ij->i", nn[f[:, k]], nn[f[:, (k + 1) % 3]]) for k in range(3)], axis=1)
+    return np.arccos(np.clip(cos, -1.0, 1.0))
+
+
+def split_edges(v, f, n, max_edge: Optional[float], max_angle: Optional[float]) -> np.ndarray:
+    """(F,3) bool: edge k of each triangle is longer than ``max_edge`` or turns more than ``max_angle`` (either may be None)."""
+    long = np.zeros(f.shape, bool)
+    if max_edge is not None:
+        long |= edge_lengths(v, f) > max_edge
+    if max_angle is not None:
+        long |= edge_turns(n, f) > max_angle
+    return long
+
+
+def _unique_edges(f, long) -> int:
+    """How many distinct edges ``long`` (F,3) marks (a shared edge counts once)."""
+    e = np.stack([np.sort(f[:, [k, (k + 1) % 3]], axis=1) for k in range(3)], axis=1)[long]
+    return len(np.unique(e, axis=0)) if len(e) else 0
 
 
 def _split_round(v, f, n, uv, mat, long):
@@ -134,7 +172,8 @@ def _split_round(v, f, n, uv, mat, long):
     return v, f, n, uv, mat
 
 
-def vertex_surface(mesh: MeshTile, *, max_edge: Optional[float] = None, tol: float = DEFAULT_TOL) -> Surface:
+def vertex_surface(mesh: MeshTile, *, max_edge: Optional[float] = None, max_angle: Optional[float] = None,
+                   max_vertices: Optional[int] = None, tol: float = DEFAULT_TOL) -> Surface:
     """A vertex table (thesis 7.3): one entry per vertex of the (refined) mesh.
 
     Parameters
@@ -144,6 +183,11 @@ def vertex_surface(mesh: MeshTile, *, max_edge: Optional[float] = None, tol: flo
         it yourself to see them).
     max_edge : float, optional
         Refine (:func:`refine`) until no edge is longer, in scene units.
+    max_angle : float, optional
+        Refine until no edge turns more (angle between its ends' normals),
+        radians.
+    max_vertices : int, optional
+        Cap on the refined mesh's vertices (:func:`refine`).
     tol : float
         Relative tolerance for welding periodic twins.
 
@@ -154,8 +198,9 @@ def vertex_surface(mesh: MeshTile, *, max_edge: Optional[float] = None, tol: flo
         opposite tile borders) share one entry.
     """
     m, _ = prepare_mesh(mesh, tol=tol)
-    if max_edge is not None:
-        m = refine(m, float(max_edge))
+    if max_edge is not None or max_angle is not None:
+        m = refine(m, None if max_edge is None else float(max_edge),
+                   max_angle=None if max_angle is None else float(max_angle), max_vertices=max_vertices)
     v, f = m.vertices, m.faces
     twins = periodic_twins(m, tol * tile_scale(m) * 10)
     used = np.zeros(len(v), bool)

@@ -1,0 +1,91 @@
+"""Pieces several cloth groups build alike: the footprint's level pair and the outputs with holes.
+
+:func:`footprint_levels` is the level of detail of the SVBRDF cloth (and the
+formula of the BTF cloth's pre-filtered levels, ``precompute.shading.btf_atlas``);
+:func:`grid_taps_xy` the bilinear taps of a direction on the light/view grids
+(``precompute.shading.grid_taps``);
+:func:`finish_outputs` wires the Per-Light, Key Light and Alpha outputs of a
+:class:`~.groups.ClothGroup` whose radiance is premultiplied and mixed with a
+Transparent BSDF by a coverage.
+"""
+
+from __future__ import annotations
+
+from ...precompute.shading import FOOTPRINT_COS_FLOOR
+from .graph import Graph
+from .lights import key_light_terms, light_accumulation, per_light_terms
+
+
+def footprint_levels(g: Graph, gi, geo, N, resolution: int, n_levels: int):
+    """The level pair of the pixel's footprint: (k₀, w) float sockets.
+
+    λ = log2((Pixel Size + Pixel Angle · distance) / max(|v·n|, floor) · max(Tiling / UV Scale) · R) + Filter Bias,
+    clamped to [0, K − 1]; k₀ = min(⌊λ⌋, K − 2), w = λ − k₀ (``precompute.shading.btf_atlas.footprint_lod``
+    and ``level_weights`` are the CPU twins). ``gi`` needs the inputs of ``btf_cloth.FOOTPRINT_INPUTS``
+    and Tiling; K ≥ 2.
+    """
+    cam = g.node("ShaderNodeCameraData")
+    cos = g.maximum(g.math('ABSOLUTE', g.dot(geo.outputs["Incoming"], N)), FOOTPRINT_COS_FLOOR)
+    world = g.div(g.math('MULTIPLY_ADD', gi.outputs["Pixel Angle"], cam.outputs["View Distance"],
+                         gi.outputs["Pixel Size"]), cos)
+    dx, dy, _ = g.separate(g.vmath('DIVIDE', gi.outputs["Tiling"], gi.outputs["UV Scale"]))
+    entries = g.maximum(g.mul(g.mul(world, g.maximum(dx, dy)), float(resolution)), 1e-30)
+    lam = g.add(g.math('LOGARITHM', entries, 2.0), gi.outputs["Filter Bias"])
+    lam = g.math('MINIMUM', g.maximum(lam, 0.0), float(n_levels - 1))
+    k0 = g.math('MINIMUM', g.math('FLOOR', lam), float(n_levels - 2))
+    return k0, g.sub(lam, k0)
+
+
+def grid_taps_xy(g: Graph, x, y, z, size: int):
+    """Bilinear taps of a tangent-frame direction on the G×G grid: [(column i, row j, weight)] × 4 sockets.
+
+    ``precompute.shading.grid_taps``: p = (x, y)/sqrt(1 + max(z, 0)), c = (p + 1)/2·(G − 1),
+    i0 = clamp(⌊c⌋, 0, G − 2), f = c − i0; order (i0, j0), (i0+1, j0), (i0, j0+1), (i0+1, j0+1).
+    """
+    s = g.div(1.0, g.math('SQRT', g.add(g.maximum(z, 0.0), 1.0)))
+    half = 0.5 * (size - 1)
+    out = []
+    for comp in (x, y):
+        c = g.math('MULTIPLY_ADD', g.mul(comp, s), half, half)
+        i0 = g.math('MINIMUM', g.maximum(g.math('FLOOR', c), 0.0), float(size - 2))
+        out.append((i0, g.sub(c, i0)))
+    (ix, fx), (iy, fy) = out
+    ix1, iy1 = g.add(ix, 1.0), g.add(iy, 1.0)
+    gx, gy = g.sub(1.0, fx), g.sub(1.0, fy)
+    return [(ix, iy, g.mul(gx, gy)), (ix1, iy, g.mul(fx, gy)), (ix, iy1, g.mul(gx, fy)), (ix1, iy1, g.mul(fx, fy))]
+
+
+def finish_outputs(cg, radiance, ambient, alpha) -> None:
+    """Wire the outputs of cloth group ``cg`` (a :class:`~.groups.ClothGroup`).
+
+    Parameters
+    ----------
+    cg : ClothGroup
+    radiance : callable
+        ``radiance(l, e)`` → colour socket: the cloth's radiance for a world direction ``l`` toward a light of
+        irradiance ``e`` (no receiver cosine), already divided by the coverage where it is premultiplied.
+    ambient : colour socket
+        The ambient radiance (same convention).
+    alpha : float socket
+        The coverage the result is mixed with a Transparent BSDF by; also the Alpha output.
+
+    Per-Light (where ``cg`` has it): Light Accumulation of every light's radiance + the ambient emission;
+    Key Light: an emission of the key light's radiance + the ambient.
+    """
+    g, tree, go = cg.g, cg.tree, cg.outputs
+
+    def with_holes(shader):
+        transparent = g.node("ShaderNodeBsdfTransparent")
+        mix = g.node("ShaderNodeMixShader")
+        g.feed(mix.inputs["Fac"], alpha)
+        tree.links.new(transparent.outputs[0], mix.inputs[1])
+        tree.links.new(shader, mix.inputs[2])
+        return mix.outputs[0]
+
+    if cg.per_light:
+        l, e_l = per_light_terms(g, cg.N)
+        acc = light_accumulation(g, radiance(l, e_l))
+        tree.links.new(with_holes(g.add_shader(acc, g.emission(ambient))), go.inputs["Per-Light"])
+    l_key, e_key = key_light_terms(g, cg.inputs, cg.geometry)
+    tree.links.new(with_holes(g.emission(g.vadd(radiance(l_key, e_key), ambient))), go.inputs["Key Light"])
+    tree.links.new(alpha, go.inputs["Alpha"])
