@@ -1,22 +1,31 @@
 """The "BTF Cloth" node group: a bundle's BTF (thesis 7.4.2) applied to a garment.
 
 Blender's shader nodes cannot find the stored directions around a light or
-view direction in a Fibonacci set, so the BTF is re-packed at build time
+view direction in a Fibonacci set, so the BTF is read from regular grids
 (``precompute.shading.BTFCloth``, whose docstring is the reference; the
-GPU test compares both): resampled onto a regular G_l×G_l grid of light
-directions and a G_v×G_v grid of view directions over the disk
-``p = (d_x, d_y) / sqrt(1 + d_z)`` (equal-area, smooth at the zenith), every
-image padded by a one-texel periodic border, in one float atlas: column =
-light node (plus one column per view node holding the ambient response and
-the coverage), row = view node.
+tests compare both): a G_l×G_l grid of light directions and a G_v×G_v grid
+of view directions over the disk ``p = (d_x, d_y) / sqrt(1 + d_z)``
+(equal-area, smooth at the zenith), resampled and box-filtered to
+pre-filtered levels at bake time (the bundle's ``btf_grid`` product,
+``precompute.shading.btf_atlas``): one half-float atlas, column = light
+node (plus one column per view node holding the ambient response and the
+coverage), row = view node, each cell holding every level with a
+one-texel periodic gutter.
 
 Per pixel, in the tangent frame of the UV map (Tangent node, orthonormalized
 against the normal): the local light and view directions give grid
 coordinates; a bilinear blend over the 4 light nodes around l × a bilinear
 blend over the 4 view nodes around v reads 16 images at the tile coordinate
 ``fract(UV · Tiling)`` — continuous in both directions, so a slowly rotating
-light or camera shows no popping. The coverage (4 reads) makes holes: the
-result is mixed with a Transparent BSDF.
+light or camera shows no popping. Each read is *Closest* on the two
+pre-filtered levels of the pixel's footprint, blended (``Mipmap``): no
+hardware mip level from the jumps of ``fract`` and of the cells (what made
+streaks, seams and sparkle with *Linear*; ``docs/method.md``, "Sampling the
+BTF atlas"). The reads live in a shared sub-group (:func:`taps_group`: one
+light column, 4 view taps × 2 levels), the level coordinates in another
+(:func:`levels_group`), so the group stays small and quick to build. The
+coverage makes holes: the result is mixed with a Transparent BSDF, drawn
+Dithered (:func:`configure_material`).
 
 Outputs
 -------
@@ -33,12 +42,17 @@ Alpha
 
 from __future__ import annotations
 
+import bpy
+
 from ...precompute.shading import BTF_MIN_ALPHA
-from .graph import Graph
-from .groups import cloth_group, to_tangent
-from .lights import key_light_terms, light_accumulation, per_light_terms
+from .graph import Graph, new_socket
+from .light_drivers import add_driver
+from .cloth_terms import finish_outputs, footprint_levels, grid_taps_xy
+from .groups import cloth_group, rebuilt_group, to_tangent
 
 BUILDER = "btf_cloth"
+#: EEVEE render method of BTF cloth materials (see :func:`configure_material`).
+RENDER_METHOD = 'DITHERED'
 GROUP_PREFIX = "BTF Cloth"
 
 
@@ -46,22 +60,43 @@ def group_name(bundle_name: str) -> str:
     return f"{GROUP_PREFIX} ({bundle_name})"
 
 
-def build(bundle, image, model, *, name: str | None = None, interpolation: str = 'Linear',
+#: Sampling of the atlas: level 0's texel (tests, 1×1 BRDF levels) or two footprint levels blended.
+INTERPOLATIONS = ('Closest', 'Mipmap')
+#: Older name of 'Mipmap' (the filtered sampling), still accepted.
+LEGACY_INTERPOLATIONS = {'Linear': 'Mipmap'}
+
+#: Inputs of the footprint (Mipmap only): name, socket type, default, min, max, description.
+FOOTPRINT_INPUTS = (
+    ("UV Scale", 'NodeSocketVector', (1.0, 1.0, 1.0), 0.0, 1e9,
+     "World length of one UV unit along U and V (driven by the material's UV scale)"),
+    ("Pixel Size", 'NodeSocketFloat', 0.0, 0.0, 1e9,
+     "World length of a pixel at any distance: orthographic camera (driven by the scene camera)"),
+    ("Pixel Angle", 'NodeSocketFloat', 0.0, 0.0, 1e9,
+     "World length of a pixel per unit distance: perspective camera (driven by the scene camera)"),
+    ("Filter Bias", 'NodeSocketFloat', 0.0, -8.0, 8.0,
+     "Added to the footprint level: below 0 sharper (may alias), above 0 smoother"),
+)
+
+
+def build(bundle, image, model, *, name: str | None = None, interpolation: str = 'Mipmap',
           per_light: bool | None = None, builder: str = BUILDER):
-    """Build (or rebuild) the group for ``bundle``.
+    """Build (or rebuild) the group for ``bundle``, with its two shared sub-groups (:func:`taps_group`).
 
     Parameters
     ----------
     bundle : precompute.bundle.Bundle
         Must have the ``btf`` product.
     image : bpy.types.Image
-        The re-packed atlas, ``model.atlas()`` (:func:`addon.data.bundle_images.btf_image`).
-    model : precompute.shading.BTFCloth
-        The resampled BTF (grid sizes and resolution are read from it).
+        The prepared atlas, ``model.atlas()`` (:func:`addon.data.bundle_images.btf_image`).
+    model : precompute.shading.BTFCloth or precompute.shading.AtlasLayout
+        The grid model, or only its layout (grid sizes, resolution, levels).
     name : str, optional
         Group name (default :func:`group_name`).
-    interpolation : {'Linear', 'Closest'}
-        Sampling inside each image (Linear wraps periodically through the border).
+    interpolation : {'Mipmap', 'Closest'}
+        'Mipmap': the texel containing the tile coordinate on the two
+        pre-filtered levels of the pixel's footprint, blended (the inputs of
+        :data:`FOOTPRINT_INPUTS`); 'Closest': level 0's texel (no footprint
+        inputs). 'Linear' is the old name of 'Mipmap'.
     per_light : bool, optional
         Build the Per-Light output (default: where the nodes exist).
     builder : str
@@ -72,35 +107,65 @@ def build(bundle, image, model, *, name: str | None = None, interpolation: str =
     -------
     bpy.types.ShaderNodeTree
     """
-    gl, gv, r = int(model.grid_lights), int(model.grid_views), int(model.resolution)
-    p = r + 2
-    width, height = (gl * gl + 1) * p, gv * gv * p
-    if tuple(image.size) != (width, height):
+    interpolation = LEGACY_INTERPOLATIONS.get(interpolation, interpolation)
+    if interpolation not in INTERPOLATIONS:
+        raise ValueError(f"interpolation must be one of {INTERPOLATIONS}, got {interpolation!r}")
+    layout = getattr(model, "layout", model)
+    height, width = layout.shape
+    if image.has_data and tuple(image.size) != (width, height):  # (an image not loaded yet: its file was checked)
         raise ValueError(f"BTF atlas {image.name!r} is {tuple(image.size)}, expected {(width, height)}")
-    with cloth_group(name or group_name(bundle.name), builder, bundle, per_light=per_light,
+    mip = interpolation == 'Mipmap' and layout.levels > 1
+    name = name or group_name(bundle.name)
+    made = []
+    try:
+        taps = taps_group(f"{name} · taps", image, mip, builder)
+        made.append(taps)
+        levels = levels_group(f"{name} · levels", layout, builder) if mip else None
+        made.append(levels)
+        return _build_main(bundle, name, layout, mip, taps, levels, per_light, builder)
+    except BaseException:
+        for tree in made:
+            if tree is not None and tree.users == 0 and bpy.data.node_groups.get(tree.name) == tree:
+                bpy.data.node_groups.remove(tree)
+        raise
+
+
+def _build_main(bundle, name, layout, mip, taps, levels, per_light, builder):
+    gl, gv = layout.grid_lights, layout.grid_views
+    height, width = layout.shape
+    cw, ch = layout.cell
+    with cloth_group(name, builder, bundle, per_light=per_light,
                      strength=(1.0, "Hole strength: 1 = the baked coverage, 0 = holes closed (opaque cloth)"),
-                     output=("Alpha", 'NodeSocketFloat')) as cg:
+                     inputs=FOOTPRINT_INPUTS if mip else (), output=("Alpha", 'NodeSocketFloat')) as cg:
         tree, g, gi, go, geo, T, B, N, t = cg.tree, cg.g, cg.inputs, cg.outputs, cg.geometry, cg.T, cg.B, cg.N, cg.tile
         tree["loomlight_btf_grid"] = [gl, gv]
-        tx, ty, _ = g.separate(t)
-        # Offset inside a tile: one border texel + t·R, in atlas units.
-        tx = g.math('MULTIPLY_ADD', tx, r / width, 1.0 / width)
-        ty = g.math('MULTIPLY_ADD', ty, r / height, 1.0 / height)
-
-        def read(col_offset, row_offset, label):
-            uv = g.combine(g.add(tx, col_offset), g.add(ty, row_offset), 0.0)
-            return g.texture(image, uv, interpolation=interpolation, extension='EXTEND', label=label)
+        tree["loomlight_btf_levels"] = layout.levels if mip else 1
+        # The atlas coordinates of the texels containing t inside cell (0, 0) on the one or two levels read.
+        if mip:
+            k0, w = footprint_levels(g, gi, geo, N, layout.resolution, layout.levels)
+            lv = g.node("ShaderNodeGroup", label="Footprint levels", node_tree=levels)
+            g.feed(lv.inputs["Tile"], t)
+            g.feed(lv.inputs["Level"], k0)
+            bases = {"Base A": lv.outputs["Base A"], "Base B": lv.outputs["Base B"], "Level Mix": w}
+        else:
+            bases = {"Base A": _level_base(g, t, 0.0, 0.0, float(layout.resolution), width, height)}
 
         vx, vy, vz = to_tangent(g, geo.outputs["Incoming"], T, B, N)
-        view_taps = [(g.mul(idx, p / height), w) for idx, w in _grid_taps(g, vx, vy, vz, gv)]
+        view_taps = [(g.mul(idx, ch / height), w) for idx, w in _grid_taps(g, vx, vy, vz, gv)]
 
-        # Coverage and ambient response: the extra column, 4 view reads.
-        amb_col = float(gl * gl * p) / width
-        amb = alpha = None
-        for k, (row, w) in enumerate(view_taps):
-            col, a = read(amb_col, row, f"ambient v{k}")
-            amb = g.scale(col, w) if amb is None else g.vadd(amb, g.scale(col, w))
-            alpha = g.mul(a, w) if alpha is None else g.math('MULTIPLY_ADD', a, w, alpha)
+        def column(col_offset, label):
+            """Σ over the 4 view taps of the cell reads in atlas column ``col_offset``: (colour, alpha)."""
+            n = g.node("ShaderNodeGroup", label=label, node_tree=taps)
+            g.feed(n.inputs["Column"], col_offset)
+            for c, (row, w) in enumerate(view_taps):
+                g.feed(n.inputs[f"Row {c}"], row)
+                g.feed(n.inputs[f"Weight {c}"], w)
+            for key, sock in bases.items():
+                g.feed(n.inputs[key], sock)
+            return n.outputs["Color"], n.outputs["Alpha"]
+
+        # Coverage and ambient response: the extra column.
+        amb, alpha = column(float(gl * gl * cw) / width, "ambient")
         st = gi.outputs["Strength"]
         alpha_s = g.math('MULTIPLY_ADD', g.sub(alpha, 1.0), st, 1.0, clamp=True)  # 1 − s(1 − α)
         tint = gi.outputs["Tint"]
@@ -108,71 +173,165 @@ def build(bundle, image, model, *, name: str | None = None, interpolation: str =
         unpremult = g.vmath('SCALE', tint, scale=g.div(1.0, g.maximum(alpha, BTF_MIN_ALPHA)))
         ambient = g.vmul(g.vmul(gi.outputs["Ambient"], amb), unpremult)
 
-        def btf_radiance(l, e, label):
+        def btf_radiance(l, e):
             """E · max(l_z, 0) · F(l, v) · tint / max(α, ε) for a world direction ``l``."""
             lx, ly, lz = to_tangent(g, l, T, B, N)
             f = None
             for a, (lidx, lw) in enumerate(_grid_taps(g, lx, ly, lz, gl)):
-                col_off = g.math('MULTIPLY_ADD', lidx, p / width, 0.0)
-                inner = None
-                for c, (row, vw) in enumerate(view_taps):
-                    col, _ = read(col_off, row, f"{label} l{a} v{c}")
-                    term = g.scale(col, vw)
-                    inner = term if inner is None else g.vadd(inner, term)
-                term = g.scale(inner, lw)
+                col, _ = column(g.mul(lidx, cw / width), f"l{a}")
+                term = g.scale(col, lw)
                 f = term if f is None else g.vadd(f, term)
             cos = g.maximum(lz, 0.0)
             return g.vmul(g.scale(g.vmul(f, e), cos), unpremult)
 
-        def with_holes(shader):
-            transparent = g.node("ShaderNodeBsdfTransparent")
-            mix = g.node("ShaderNodeMixShader")
-            g.feed(mix.inputs["Fac"], alpha_s)
-            tree.links.new(transparent.outputs[0], mix.inputs[1])
-            tree.links.new(shader, mix.inputs[2])
-            return mix.outputs[0]
-
-        if cg.per_light:
-            l, e_l = per_light_terms(g, N)
-            acc = light_accumulation(g, btf_radiance(l, e_l, "per-light"))
-            tree.links.new(with_holes(g.add_shader(acc, g.emission(ambient))), go.inputs["Per-Light"])
-
-        l_key, e_key = key_light_terms(g, gi, geo)
-        key = g.emission(g.vadd(btf_radiance(l_key, e_key, "key"), ambient))
-        tree.links.new(with_holes(key), go.inputs["Key Light"])
-        tree.links.new(alpha_s, go.inputs["Alpha"])
+        finish_outputs(cg, btf_radiance, ambient, alpha_s)
     return tree
 
 
-def _grid_taps(g: Graph, x, y, z, size: int):
-    """Bilinear taps of a tangent-frame direction on the size×size grid: [(node index, weight)] × 4.
+def taps_group(name: str, image, mip: bool, builder: str = BUILDER):
+    """The shared sub-group of one light column: Σ_c Weight c · read(Column, Row c) over 4 view taps.
 
-    Same as ``precompute.shading.grid_taps``: p = (x, y)/sqrt(1 + max(z, 0)),
-    c = (p + 1)/2·(G − 1), i0 = clamp(floor(c), 0, G − 2), f = c − i0.
+    Inputs Column (atlas x offset of the cell column), Row 0–3 and Weight 0–3
+    (the view taps' atlas y offsets and weights), Base A (and with ``mip``
+    Base B and Level Mix: the texel coordinates inside cell (0, 0) of the two
+    levels and the coarser one's weight); outputs Color and Alpha. Every read
+    is *Closest*: no hardware mip level, no filtering across cells.
     """
-    s = g.div(1.0, g.math('SQRT', g.add(g.maximum(z, 0.0), 1.0)))
-    half = 0.5 * (size - 1)
-    out = []
-    for comp in (x, y):
-        c = g.math('MULTIPLY_ADD', g.mul(comp, s), half, half)
-        i0 = g.math('MINIMUM', g.maximum(g.math('FLOOR', c), 0.0), float(size - 2))
-        out.append((i0, g.sub(c, i0)))
-    (ix, fx), (iy, fy) = out
-    base = g.math('MULTIPLY_ADD', iy, float(size), ix)
-    gx, gy = g.sub(1.0, fx), g.sub(1.0, fy)
-    return [(base, g.mul(gx, gy)), (g.add(base, 1.0), g.mul(fx, gy)),
-            (g.add(base, float(size)), g.mul(gx, fy)), (g.add(base, float(size + 1)), g.mul(fx, fy))]
+    with rebuilt_group(name, f"{builder}_taps") as tree:
+        for sock in ("Column", *(f"Row {c}" for c in range(4)), *(f"Weight {c}" for c in range(4))):
+            new_socket(tree, sock, 'INPUT', 'NodeSocketFloat')
+        new_socket(tree, "Base A", 'INPUT', 'NodeSocketVector')
+        if mip:
+            new_socket(tree, "Base B", 'INPUT', 'NodeSocketVector')
+            new_socket(tree, "Level Mix", 'INPUT', 'NodeSocketFloat')
+        new_socket(tree, "Color", 'OUTPUT', 'NodeSocketColor')
+        new_socket(tree, "Alpha", 'OUTPUT', 'NodeSocketFloat')
+        g = Graph(tree)
+        gi, go = g.node("NodeGroupInput"), g.node("NodeGroupOutput")
+        bases = [gi.outputs["Base A"]] + ([gi.outputs["Base B"]] if mip else [])
+        col_sum = alpha_sum = None
+        for c in range(4):
+            offset = g.combine(gi.outputs["Column"], gi.outputs[f"Row {c}"], 0.0)
+            reads = [g.texture(image, g.vadd(base, offset), interpolation='Closest', extension='EXTEND',
+                               label=f"v{c} level {'ab'[k]}") for k, base in enumerate(bases)]
+            (col, alpha), w = reads[0], gi.outputs[f"Weight {c}"]
+            if mip:
+                col = _mix_colour(g, gi.outputs["Level Mix"], col, reads[1][0])
+                alpha = g.mix(alpha, reads[1][1], gi.outputs["Level Mix"])
+            term = g.scale(col, w)
+            col_sum = term if col_sum is None else g.vadd(col_sum, term)
+            alpha_sum = g.mul(alpha, w) if alpha_sum is None else g.math('MULTIPLY_ADD', alpha, w, alpha_sum)
+        tree.links.new(col_sum, go.inputs["Color"])
+        tree.links.new(alpha_sum, go.inputs["Alpha"])
+    return tree
 
 
-def configure_material(mat) -> None:
-    """Blend and shadow settings EEVEE needs for the holes (exact blending, light through the holes)."""
+def levels_group(name: str, layout, builder: str = BUILDER):
+    """The shared sub-group that turns the footprint's finer level k0 into the two levels' texel coordinates.
+
+    Inputs Tile (the tile coordinate t) and Level (k0 of
+    :func:`.cloth_terms.footprint_levels`); outputs Base A and Base B,
+    ``(t · R_k + origin_k + 1) / (W, H)`` of k0 and k0 + 1 (the blend weight
+    is the footprint's w: ``precompute.shading.btf_atlas.level_weights``).
+    Each level's origin and size are picked from the layout by comparisons with k.
+    """
+    height, width = layout.shape
+    with rebuilt_group(name, f"{builder}_levels") as tree:
+        new_socket(tree, "Tile", 'INPUT', 'NodeSocketVector')
+        new_socket(tree, "Level", 'INPUT', 'NodeSocketFloat')
+        for sock in ("Base A", "Base B"):
+            new_socket(tree, sock, 'OUTPUT', 'NodeSocketVector')
+        g = Graph(tree)
+        gi, go = g.node("NodeGroupInput"), g.node("NodeGroupOutput")
+        k0 = gi.outputs["Level"]
+        for k, out in ((k0, "Base A"), (g.add(k0, 1.0), "Base B")):
+            ox = oy = size = None
+            for j, ((x, y), rk) in enumerate(zip(layout.origins, layout.sizes)):
+                hit = g.math('COMPARE', k, float(j), 0.5)
+                ox = g.mul(hit, float(x)) if ox is None else g.math('MULTIPLY_ADD', hit, float(x), ox)
+                oy = g.mul(hit, float(y)) if oy is None else g.math('MULTIPLY_ADD', hit, float(y), oy)
+                size = g.mul(hit, float(rk)) if size is None else g.math('MULTIPLY_ADD', hit, float(rk), size)
+            tree.links.new(_level_base(g, gi.outputs["Tile"], ox, oy, size, width, height), go.inputs[out])
+    return tree
+
+
+def _level_base(g: Graph, t, ox, oy, size, width: int, height: int):
+    """Atlas coordinate of the texel containing tile coordinate ``t`` on a level at (ox, oy) of R_k = ``size``.
+
+    ``(t · R_k + origin + 1) / (W, H)`` inside cell (0, 0): the one-texel border is skipped, a cell's
+    offset is added per tap. Sockets or constants for ox, oy, size.
+    """
+    inside = g.vadd(g.scale(t, size), g.combine(g.add(ox, 1.0), g.add(oy, 1.0), 0.0))
+    return g.vmul(inside, (1.0 / width, 1.0 / height, 0.0))
+
+
+def _mix_colour(g: Graph, w, a, b):
+    """a + (b − a)·w of two colour sockets (a Mix node in colour mode)."""
+    n = g.node("ShaderNodeMix", data_type='RGBA', blend_type='MIX', clamp_factor=False)
+    g.feed(n.inputs[0], w)
+    g.tree.links.new(a, n.inputs[6])
+    g.tree.links.new(b, n.inputs[7])
+    return n.outputs[2]
+
+
+def _grid_taps(g: Graph, x, y, z, size: int):
+    """Bilinear taps of a tangent-frame direction on the size×size grid: [(node index j·G + i, weight)] × 4.
+
+    The taps of :func:`.cloth_terms.grid_taps_xy` (``precompute.shading.grid_taps``), as node indices.
+    """
+    return [(g.math('MULTIPLY_ADD', j, float(size), i), w) for i, j, w in grid_taps_xy(g, x, y, z, size)]
+
+
+def configure_material(mat, scene=None) -> None:
+    """Blend and shadow settings EEVEE needs for the holes, and the footprint drivers of the BTF group nodes.
+
+    Holes are drawn with :data:`RENDER_METHOD` (see ``docs/method.md``,
+    "Sampling the BTF atlas": EEVEE's Blended mode darkens lit, shadowed
+    surfaces behind and in front of it); shadows pass through the holes
+    (transparent shadows). The group nodes' UV Scale follows the material's
+    UV scale, Pixel Size and Pixel Angle the scene camera (:func:`drive_footprint`).
+    """
     if hasattr(mat, "surface_render_method"):  # EEVEE Next (4.2+)
-        mat.surface_render_method = 'BLENDED'
+        mat.surface_render_method = RENDER_METHOD
     elif hasattr(mat, "blend_method"):
-        mat.blend_method = 'BLEND'
+        mat.blend_method = 'HASHED' if RENDER_METHOD == 'DITHERED' else 'BLEND'
     if hasattr(mat, "use_transparent_shadow"):
         mat.use_transparent_shadow = True
     elif hasattr(mat, "shadow_method"):
         mat.shadow_method = 'HASHED'
     if hasattr(mat, "use_backface_culling"):
         mat.use_backface_culling = False
+    if mat.node_tree is None:
+        return
+    scene = scene if scene is not None else bpy.context.scene
+    for node in mat.node_tree.nodes:
+        if node.bl_idname == "ShaderNodeGroup" and node.node_tree is not None and "Pixel Angle" in node.inputs:
+            drive_footprint(node, mat, scene)
+
+
+def drive_footprint(node, mat, scene) -> None:
+    """Drive a Mipmap BTF group node's footprint inputs (:data:`FOOTPRINT_INPUTS`).
+
+    UV Scale = ``mat.loomlight.uv_scale``; with the scene camera's render
+    resolution ``n = max(x, y) · percentage / 100`` (the sensor fits the
+    larger side): Pixel Angle = sensor width / (focal length · n) for a
+    perspective camera, Pixel Size = ortho scale / n for an orthographic
+    one (0 otherwise). Simple driver expressions: no auto-run needed. A
+    scene without a camera leaves Pixel Size 0 and Pixel Angle 1e-3
+    (about a 50 mm lens at 720 pixels).
+    """
+    uv = node.inputs["UV Scale"]
+    if hasattr(mat, "loomlight"):
+        for i in range(2):
+            add_driver(uv, i, "u", [("u", 'MATERIAL', mat, f"loomlight.uv_scale[{i}]")])
+    if scene.camera is None or scene.camera.type != 'CAMERA':
+        node.inputs["Pixel Size"].default_value = 0.0
+        node.inputs["Pixel Angle"].default_value = 1e-3
+        return
+    n = "(max(x, y) * p / 100)"
+    res = [("x", 'SCENE', scene, "render.resolution_x"), ("y", 'SCENE', scene, "render.resolution_y"),
+           ("p", 'SCENE', scene, "render.resolution_percentage"), ("t", 'SCENE', scene, "camera.data.type")]
+    add_driver(node.inputs["Pixel Size"], -1, f"o / {n} if t == 1 else 0.0",
+               [*res, ("o", 'SCENE', scene, "camera.data.ortho_scale")])
+    add_driver(node.inputs["Pixel Angle"], -1, f"s / (f * {n}) if t == 0 else 0.0",
+               [*res, ("s", 'SCENE', scene, "camera.data.sensor_width"), ("f", 'SCENE', scene, "camera.data.lens")])

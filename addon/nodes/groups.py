@@ -23,8 +23,8 @@ BUILDER_KEY = "loomlight_builder"
 
 
 @contextlib.contextmanager
-def rebuilt_group(name: str, builder: str):
-    """A shader node group called ``name``, emptied, to fill in the ``with`` block.
+def rebuilt_group(name: str, builder: str, tree_type: str = "ShaderNodeTree"):
+    """A node group called ``name`` (a ``tree_type``: shader, or geometry nodes), emptied, to fill in the ``with`` block.
 
     An existing group of that name is cleared and reused (materials using it
     keep working, no duplicates); a new one is created otherwise. If the
@@ -32,10 +32,10 @@ def rebuilt_group(name: str, builder: str):
     removed too (it would be half-built): nothing half-built stays.
     """
     tree = bpy.data.node_groups.get(name)
-    if tree is not None and tree.bl_idname != "ShaderNodeTree":
-        raise ValueError(f"a node group named {name!r} exists and is not a shader node group")
+    if tree is not None and tree.bl_idname != tree_type:
+        raise ValueError(f"a node group named {name!r} exists and is not a {tree_type}")
     if tree is None:
-        tree = bpy.data.node_groups.new(name, "ShaderNodeTree")
+        tree = bpy.data.node_groups.new(name, tree_type)
     else:
         tree.nodes.clear()
         tree.interface.clear()

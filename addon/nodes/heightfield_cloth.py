@@ -11,6 +11,14 @@ indirect light interpolated between the scatter regions
 (``scatter_regions.exr``) with normalized cosine-power weights, per unit
 macro irradiance and scaled by ``max(l_z, 0)`` (0 below the horizon).
 
+Cost (issue 16, ``docs/method.md`` "What the cloth materials cost"): every
+map is sampled once for both outputs, and what does not depend on the
+light — the view terms of the lobe, the ellipse axes divided by their radii,
+the scatter taps over c_z — is built once; :func:`_radiance` builds only
+what one light needs (EEVEE's per-light evaluation runs it per light), in
+vector form, and no node repeats another's computation
+(``tests/addon/test_shading_cost.py``).
+
 Outputs
 -------
 Per-Light (Blender 5.x only)
@@ -96,25 +104,27 @@ def build(bundle, images: dict, *, name: str | None = None, interpolation: str =
         albedo = mat
         exponent, blinn, _ = g.separate(lobe_map)
         tint = gi.outputs["Tint"]
-        softness = gi.outputs["Shadow Softness"]
         # f without the lobe: albedo/π · [n·v > 0]
         lambert = g.scale(albedo, g.div(vmask, math.pi))
         norm = g.mix(g.div(g.add(exponent, 2.0), 2 * math.pi), g.div(g.add(exponent, 8.0), 8 * math.pi), blinn)
+        # Everything of the lobe that does not depend on the light, once (not per light).
+        view_terms = (n, g.scale(v, -1.0), ndv, g.mul(ndv, 2.0), g.mul(g.mul(ks, norm), vmask), exponent, blinn,
+                      lambert)
         scatter = _scatter_setup(g, bundle, images, t, interpolation)
-        e_data = (T, B, N, n, v, ndv, vmask, lambert, ks, exponent, blinn, norm, e0, e1, softness, scatter)
+        ellipses = _ellipse_setup(g, e0, e1, gi.outputs["Shadow Softness"])
+        e_data = (T, B, N, view_terms, ellipses, scatter)
 
-        ambient = g.scale(g.vmul(gi.outputs["Ambient"], albedo), 1.0)
-        ambient = g.vmul(ambient, tint)
+        ambient = g.vmul(g.vmul(gi.outputs["Ambient"], albedo), tint)
 
         if cg.per_light:
             l, e_l = per_light_terms(g, n)
-            rad = _radiance(g, e_data, l, g.scale(e_l, g.maximum(g.dot(n, l), 0.0)), e_l)
+            rad = _radiance(g, e_data, l, e_l)
             acc = light_accumulation(g, g.vmul(rad, tint))
             tree.links.new(g.add_shader(acc, g.emission(ambient)), go.inputs["Per-Light"])
 
         # Key light: a sun (its axis) or a point light (its position), by Key Is Sun.
         l_key, e_key = key_light_terms(g, gi, geo)
-        rad = _radiance(g, e_data, l_key, g.scale(e_key, g.maximum(g.dot(n, l_key), 0.0)), e_key)
+        rad = _radiance(g, e_data, l_key, e_key)
         tree.links.new(g.emission(g.vadd(g.vmul(rad, tint), ambient)), go.inputs["Key Light"])
         tree.links.new(albedo, go.inputs["Albedo"])
     return tree
@@ -139,8 +149,31 @@ def _scatter_setup(g: Graph, bundle, images, t, interpolation):
         uv = g.vmath('MULTIPLY_ADD', tc, (1.0 / ncol, 1.0 / nrow, 0.0), (q / ncol, r / nrow, 0.0))
         col, _ = g.texture(images[entry["file"]], uv, interpolation=interpolation,
                            extension='EXTEND', label=f"scatter {i}")
-        taps.append((tuple(float(x) for x in centres[i]), col))
+        centre = tuple(float(x) for x in centres[i])
+        # Map per unit macro irradiance: I_k / c_k,z (scatter_regions.map_weights), once, not per light.
+        taps.append((centre, g.scale(col, 1.0 / max(centre[2], 1e-6))))
     return float(entry["exponent"]), taps
+
+
+def _ellipse_setup(g: Graph, e0, e1, softness):
+    """The light-independent half of the ellipse test (eqs. 6.1–6.3), built once per group.
+
+    With e0 = (c_x, c_y, r_1), e1 = (a_x, a_y, r_2): the ellipse's axes divided
+    by their radii, A1 = (a_x, a_y, 0)/r_1 and A2 = (−a_y, a_x, 0)/r_2, so a
+    light only needs d = l_t − e0 and ``s = (d·A1)² + (d·A2)²`` (the z of d
+    meets A's zero); and the clamp's slope and offset, σ = clamp((1 − s)/w + ½)
+    = clamp(s·(−1/w) + (1/w + ½)). Returns (e0, A1, A2, −1/w, 1/w + ½).
+    """
+    ax, ay, r2 = g.separate(e1)
+    _, _, r1 = g.separate(e0)
+
+    def inv_radius(r):  # 1/sqrt(max(r², 1e-12)), as the CPU twin's max(r², 1e-12)
+        return g.math('INVERSE_SQRT', g.maximum(g.mul(r, r), 1e-12))
+
+    a1 = g.scale(g.combine(ax, ay, 0.0), inv_radius(r1))
+    a2 = g.scale(g.combine(g.mul(ay, -1.0), ax, 0.0), inv_radius(r2))
+    inv_w = g.div(1.0, softness)
+    return e0, a1, a2, g.mul(inv_w, -1.0), g.add(inv_w, 0.5)
 
 
 def _horizon(g: Graph, lz):
@@ -149,36 +182,35 @@ def _horizon(g: Graph, lz):
     return g.mul(t, g.sub(2.0, t))
 
 
-def _radiance(g: Graph, e_data, l, e_cos, e):
-    """E·cos·f·σ + E·I for one light direction ``l`` (world): a colour socket."""
-    (T, B, N, n, v, ndv, vmask, lambert, ks, exponent, blinn, norm, e0, e1, softness, scatter) = e_data
+def _radiance(g: Graph, e_data, l, e):
+    """E·cos·f·σ + E·I for one light direction ``l`` (world) and irradiance ``e`` (no cosine): a colour socket.
+
+    Only what depends on ``l`` is built here (EEVEE's per-light evaluation
+    runs it once per light); the view terms, the ellipse set-up and the
+    scatter taps come in ``e_data``, built once per group.
+    """
+    T, B, N, view_terms, ellipses, scatter = e_data
+    n, neg_v, ndv, two_ndv, ks_norm, exponent, blinn, lambert = view_terms
     ndl = g.dot(n, l)
-    ldv = g.dot(l, v)
-    c_ph = g.sub(g.mul(g.mul(ndl, ndv), 2.0), ldv)
-    c_bl = g.div(g.add(ndl, ndv), g.math('SQRT', g.maximum(g.add(g.mul(ldv, 2.0), 2.0), 1e-12)))
-    cc = g.mix(c_ph, c_bl, blinn)
-    lobe = g.mul(g.mul(norm, g.math('POWER', g.maximum(cc, 0.0), exponent)), vmask)
-    f = g.vadd(lambert, g.mul(ks, lobe))
-    # Ellipse test (eqs. 6.1-6.3) in the tangent plane.
+    neg_ldv = g.dot(l, neg_v)
+    c_ph = g.math('MULTIPLY_ADD', ndl, two_ndv, neg_ldv)  # 2(n·l)(n·v) − l·v
+    c_bl = g.div(g.add(ndl, ndv), g.math('SQRT', g.maximum(g.math('MULTIPLY_ADD', neg_ldv, -2.0, 2.0), 1e-12)))
+    cc = g.math('MULTIPLY_ADD', g.sub(c_bl, c_ph), blinn, c_ph)
+    f = g.vadd(lambert, g.mul(g.math('POWER', g.maximum(cc, 0.0), exponent), ks_norm))
+    # Ellipse test in the tangent plane.
+    e0, a1, a2, slope, offset = ellipses
     lx, ly, lz = to_tangent(g, l, T, B, N)
-    cx, cy, r1 = g.separate(e0)
-    ax, ay, r2 = g.separate(e1)
-    dx, dy = g.sub(lx, cx), g.sub(ly, cy)
-    px = g.add(g.mul(ax, dx), g.mul(ay, dy))
-    py = g.sub(g.mul(ax, dy), g.mul(ay, dx))
-    q = g.sub(g.sub(1.0, g.div(g.mul(px, px), g.maximum(g.mul(r1, r1), 1e-12))),
-              g.div(g.mul(py, py), g.maximum(g.mul(r2, r2), 1e-12)))
-    sigma = g.mul(g.math('MULTIPLY_ADD', q, g.div(1.0, softness), 0.5, clamp=True), _horizon(g, lz))
-    out = g.scale(g.vmul(f, e_cos), sigma)
+    lt = g.combine(lx, ly, lz)
+    d = g.vmath('SUBTRACT', lt, e0)
+    uw = g.combine(g.dot(d, a1), g.dot(d, a2), 0.0)
+    sigma = g.mul(g.math('MULTIPLY_ADD', g.dot(uw, uw), slope, offset, clamp=True), _horizon(g, lz))
+    out = g.vmul(f, g.scale(e, g.mul(g.maximum(ndl, 0.0), sigma)))
     if scatter is not None:
         exponent_r, taps = scatter
-        lt = g.combine(lx, ly, lz)
         acc = wsum = None
         for centre, col in taps:
             w = g.math('POWER', g.maximum(g.dot(lt, centre), 0.0), exponent_r)
-            # Map per unit macro irradiance: I_k / c_k,z (scatter_regions.map_weights).
-            term = g.scale(col, g.mul(w, 1.0 / max(centre[2], 1e-6)))
-            acc = term if acc is None else g.vadd(acc, term)
+            acc = g.scale(col, w) if acc is None else g.vmath('MULTIPLY_ADD', col, w, acc)  # acc + w·I_k
             wsum = w if wsum is None else g.add(wsum, w)
         # × max(l_z, 0): the light's irradiance on the macro surface (0 at and below the horizon).
         ind = g.scale(acc, g.div(g.maximum(lz, 0.0), g.maximum(wsum, 1e-12)))

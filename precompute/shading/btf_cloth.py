@@ -18,9 +18,15 @@ from typing import Optional
 import numpy as np
 
 from ..core.errors import BundleError, InputError
-from ..measure.btf import BTF, sample as sample_btf
+from ..measure.btf import BTF, direction_weights
 from .grids import btf_grid_size, exact_grid_weights, grid_directions, grid_taps
-from .sampling import sample, tile_coordinates, unit
+from .btf_atlas import AtlasLayout, level_weights, pack, prefilter, unpack
+from .sampling import texel_closest, tile_coordinates, units
+
+#: Product name of the prepared atlas in a bundle (``precompute.bundle.products.btf_grid``).
+GRID_PRODUCT = "btf_grid"
+#: How the CPU twin reads the grid images (the node group: "closest" or "mipmap").
+BTF_INTERPOLATIONS = ("closest", "linear", "mipmap")
 
 #: Floor of the coverage that un-premultiplies the BTF colour (holes: colour and coverage are both ~0).
 BTF_MIN_ALPHA = 1e-4
@@ -49,12 +55,20 @@ class BTFCloth:
         the coverage.
     grid_lights, grid_views : int
         G_l, G_v.
+    levels : tuple of (G_v², G_l²+1, R_k, R_k, 4) float32
+        The pre-filtered levels (:func:`~precompute.shading.btf_atlas.prefilter`),
+        level 0 = ``tiles``; computed from ``tiles`` when not given (a bundle's
+        ``btf_grid`` product gives the stored ones).
 
     Shading, per pixel with tile coordinate ``t = fract(uv · tiling)``:
 
-    * ``F, α`` = the 16-tap blend at t (``"closest"`` texel or ``"linear"``
-      with periodic wrap inside each image);
-    * ``c = tint · (E · max(l_z, 0) · F + ambient · A_rgb)`` (premultiplied);
+    * ``F, α`` = the 16-tap blend at t: ``"closest"`` reads the level-0 texel
+      containing t, ``"linear"`` reads level 0 bilinearly with periodic wrap,
+      ``"mipmap"`` reads the texel containing t on the levels ⌊λ⌋ and ⌊λ⌋ + 1
+      of the pixel's footprint λ and blends them
+      (:func:`~precompute.shading.btf_atlas.level_weights`) — what the node
+      group does;
+    * ``c = tint · (Σ_lights E · max(l_z, 0) · F + ambient · A_rgb)`` (premultiplied);
     * coverage α (from the view taps of the extra column); with hole
       strength s, ``α_s = 1 − s·(1 − α)``;
     * pixel = ``α_s · c / max(α, 1e-4) + (1 − α_s) · background`` — for s = 1
@@ -64,15 +78,40 @@ class BTFCloth:
     tiles: np.ndarray
     grid_lights: int
     grid_views: int
+    levels: tuple = ()
+
+    def __post_init__(self):
+        if not self.levels:
+            object.__setattr__(self, "levels", prefilter(self.tiles))
+        elif self.levels[0] is not self.tiles:
+            raise InputError("BTF levels must start with the tiles themselves")
 
     @property
     def resolution(self) -> int:
         """R, pixels per side of each image."""
         return int(self.tiles.shape[2])
 
+    @property
+    def layout(self) -> AtlasLayout:
+        """Where :meth:`atlas` puts each level of each image."""
+        return AtlasLayout(self.grid_lights, self.grid_views, self.resolution, len(self.levels))
+
+    @classmethod
+    def from_atlas(cls, atlas, layout: AtlasLayout) -> "BTFCloth":
+        """The model stored in an :meth:`atlas` image of ``layout`` (InputError for a wrong shape)."""
+        levels = unpack(atlas, layout)
+        return cls(tiles=levels[0], grid_lights=layout.grid_lights, grid_views=layout.grid_views, levels=levels)
+
     @classmethod
     def from_btf(cls, btf, grid: Optional[int] = None, grid_views: Optional[int] = None) -> "BTFCloth":
-        """Resample ``btf`` (:class:`precompute.measure.btf.BTF`); G defaults to :func:`btf_grid_size`."""
+        """Resample ``btf`` (:class:`precompute.measure.btf.BTF`); G defaults to :func:`btf_grid_size`.
+
+        Node (view j, light i) is the barycentric blend of
+        :func:`precompute.measure.btf.sample` over the ≤ 3 × 3 stored images
+        around the node's directions, evaluated at every texel centre (where
+        sample's bilinear read is the texel itself) — done here as one blend
+        of whole images per stored pair instead of per pixel.
+        """
         r = btf.resolution
         gl = int(grid) if grid is not None else btf_grid_size(len(btf.lights), r)
         gv = int(grid_views) if grid_views is not None else (
@@ -80,21 +119,29 @@ class BTFCloth:
         if gl < 2 or gv < 2:
             raise InputError(f"BTF grids need at least 2 nodes per side, got {gl} and {gv}")
         dl, dv = grid_directions(gl), grid_directions(gv)
-        centres = (np.arange(r) + 0.5) / r
-        uv = np.stack(np.meshgrid(centres, centres), axis=-1)  # (R,R,2) bottom-up rows
-        uvl = np.broadcast_to(uv, (len(dl), r, r, 2))
         lights = np.asarray(btf.lights)
-        up = lights[:, 2] > 0
+        li, lw = direction_weights(btf, "lights", dl)  # (G_l²,3)
+        vi, vw = direction_weights(btf, "views", dv)  # (G_v²,3)
+        images = btf.images
+        # Ambient and coverage per stored view: the quadrature over the stored lights (read at themselves).
+        up = np.flatnonzero(lights[:, 2] > 0)
+        si, sw = direction_weights(btf, "lights", lights[up])
         solid = (4.0 if btf.sphere else 2.0) * np.pi / len(lights)
-        uvs = np.broadcast_to(uv, (int(up.sum()), r, r, 2))
-        tiles = np.zeros((len(dv), len(dl) + 1, r, r, 4), np.float32)
-        for j, v in enumerate(dv):
-            tiles[j, :-1] = sample_btf(btf, uvl, dl[:, None, None, :], v)
-            stored = sample_btf(btf, uvs, lights[up][:, None, None, :], v).astype(np.float64)
-            amb = solid * np.einsum("l,lyxc->yxc", lights[up, 2], stored[..., :3])
-            tiles[j, -1, ..., :3] = amb
-            tiles[j, -1, ..., 3] = stored[..., 3].mean(axis=0)
-        return cls(tiles=tiles, grid_lights=gl, grid_views=gv)
+        c_rgb = np.zeros(len(lights))
+        c_alpha = np.zeros(len(lights))
+        np.add.at(c_rgb, si.ravel(), (sw * lights[up, 2, None]).ravel() * solid)
+        np.add.at(c_alpha, si.ravel(), sw.ravel() / max(len(up), 1))
+        amb = np.empty(images.shape[:1] + images.shape[2:], np.float64)  # (V,R,R,4)
+        amb[..., :3] = np.einsum("l,vlyxc->vyxc", c_rgb, images[..., :3], optimize=True)
+        amb[..., 3] = np.einsum("l,vlyx->vyx", c_alpha, images[..., 3], optimize=True)
+        tiles = np.zeros((len(dv), len(dl) + 1, r, r, 4), np.float64)
+        for b in range(vi.shape[1]):
+            for a in range(li.shape[1]):
+                w = vw[:, b, None] * lw[None, :, a]  # (G_v², G_l²)
+                if np.any(w > 0):
+                    tiles[:, :-1] += w[..., None, None, None] * images[vi[:, b, None], li[None, :, a]]
+            tiles[:, -1] += vw[:, b, None, None, None] * amb[vi[:, b]]
+        return cls(tiles=tiles.astype(np.float32), grid_lights=gl, grid_views=gv)
 
     @classmethod
     def from_brdf(cls, table, grid: Optional[int] = None, grid_views: Optional[int] = None, *,
@@ -165,7 +212,17 @@ class BTFCloth:
 
     @classmethod
     def from_bundle(cls, b, grid: Optional[int] = None, grid_views: Optional[int] = None) -> "BTFCloth":
-        """From a bundle's ``btf`` product (BundleError for a bundle without one or a broken atlas)."""
+        """From a bundle: its prepared ``btf_grid`` product when the grids match, else its ``btf`` resampled.
+
+        BundleError for a bundle without a btf product or with a broken atlas.
+        """
+        prepared = b.products.get(GRID_PRODUCT)
+        if prepared is not None:
+            gl = int(grid) if grid is not None else int(prepared["grid_lights"])
+            gv = int(grid_views) if grid_views is not None else (int(grid) if grid is not None
+                                                                   else int(prepared["grid_views"]))
+            if (gl, gv) == (int(prepared["grid_lights"]), int(prepared["grid_views"])):
+                return b.product(GRID_PRODUCT)
         try:
             btf = b.btf
         except (BundleError, InputError) as e:
@@ -176,55 +233,111 @@ class BTFCloth:
         return cls.from_btf(btf, grid, grid_views)
 
     def atlas(self) -> np.ndarray:
-        """The image the node group samples: (G_v²·(R+2), (G_l²+1)·(R+2), 4) float32, bottom-up.
+        """The image the node group samples: :attr:`layout`'s shape + (4,) float32, bottom-up.
 
-        Tile (view node j, light node i) is the block of rows j·P … j·P+P−1
-        and columns i·P … i·P+P−1, P = R + 2: the image with a one-texel
-        periodic border (so Linear sampling wraps inside each image).
+        Cell (view node j, light node i) has its lower-left corner at
+        x = i·C_w, y = j·C_h; in it each level with a one-texel periodic
+        border (:func:`~precompute.shading.btf_atlas.pack`). With one level
+        this is the plain atlas of (R+2)² cells.
         """
-        nv, nl, r = self.tiles.shape[0], self.tiles.shape[1], self.resolution
-        p = r + 2
-        padded = np.pad(self.tiles, ((0, 0), (0, 0), (1, 1), (1, 1), (0, 0)), mode="wrap")
-        return np.ascontiguousarray(padded.transpose(0, 2, 1, 3, 4).reshape(nv * p, nl * p, 4))
+        return pack(self.levels, self.layout)
 
-    def lookup(self, uv, light, view, *, tiling: float = 1.0, interpolation: str = "closest") -> np.ndarray:
+    # -- sampling ---------------------------------------------------------------------------------------------
+
+    def _read(self, level: int, vidx, lidx, t, interpolation: str) -> np.ndarray:
+        """Texel reads of level ``level`` of images (vidx, lidx) (...) at tile coordinates t (...,2) → (...,4)."""
+        lev = self.levels[level]
+        rk = lev.shape[2]
+        if interpolation != "linear":
+            return lev[vidx, lidx, texel_closest(t[..., 1], rk), texel_closest(t[..., 0], rk)].astype(np.float64)
+        x, y = t[..., 0] * rk - 0.5, t[..., 1] * rk - 0.5
+        x0, y0 = np.floor(x), np.floor(y)
+        fx, fy = (x - x0)[..., None], (y - y0)[..., None]
+        xs = np.mod([x0, x0 + 1], rk).astype(np.int64)
+        ys = np.mod([y0, y0 + 1], rk).astype(np.int64)
+        px = [[lev[vidx, lidx, ys[i], xs[j]].astype(np.float64) for j in (0, 1)] for i in (0, 1)]
+        return (px[0][0] * (1 - fx) + px[0][1] * fx) * (1 - fy) + (px[1][0] * (1 - fx) + px[1][1] * fx) * fy
+
+    def _level_blend(self, t, interpolation: str, lod):
+        """[(level, weight (...,1))] the reads are blended with (one level unless ``"mipmap"``)."""
+        if interpolation not in BTF_INTERPOLATIONS:
+            raise InputError(f"interpolation must be one of {BTF_INTERPOLATIONS}, got {interpolation!r}")
+        if interpolation != "mipmap":
+            return [(0, np.ones(t.shape[:-1] + (1,)))]
+        if lod is None:
+            raise InputError("mipmap sampling needs the footprint level (lod)")
+        k0, w = level_weights(np.broadcast_to(lod, t.shape[:-1]), len(self.levels))
+        out = []
+        for k in range(len(self.levels)):
+            wk = np.where(k0 == k, 1.0 - w, 0.0) + np.where(k0 + 1 == k, w, 0.0)
+            if np.any(wk > 0):
+                out.append((k, wk[..., None]))
+        return out
+
+    def lookup(self, uv, light, view, *, tiling: float = 1.0, interpolation: str = "closest",
+               lod=None) -> np.ndarray:
         """The 16-tap blend F (RGB, premultiplied) and coverage: (...,4) float64 at garment UVs (...,2).
 
-        ``light`` and ``view`` are (3,) directions in the tangent frame (normalized here).
+        ``light`` and ``view`` are (3,) or per-pixel (...,3) directions in the
+        tangent frame (normalized here); ``lod`` the footprint level λ (scalar
+        or (...)) for ``"mipmap"`` (:func:`~precompute.shading.btf_atlas.footprint_lod`).
         """
-        l, v = unit(light), unit(view)
         t = tile_coordinates(uv, tiling)
+        lead = t.shape[:-1]
+        l = np.broadcast_to(units(light), lead + (3,))
+        v = np.broadcast_to(units(view), lead + (3,))
         li, lw = grid_taps(l, self.grid_lights)
         vi, vw = grid_taps(v, self.grid_views)
-        rgb = 0.0
-        for a in range(4):
-            for c in range(4):
-                w = lw[a] * vw[c]
-                rgb = rgb + w * sample(self.tiles[vi[c], li[a], ..., :3].astype(np.float64), t, interpolation)
         extra = self.tiles.shape[1] - 1
-        alpha = sum(vw[c] * sample(self.tiles[vi[c], extra, ..., 3:].astype(np.float64), t, interpolation)
-                    for c in range(4))
-        return np.concatenate([rgb, alpha], axis=-1)
+        out = np.zeros(lead + (4,))
+        for k, wk in self._level_blend(t, interpolation, lod):
+            for c in range(4):
+                for a in range(4):
+                    w = (lw[..., a] * vw[..., c])[..., None]
+                    out[..., :3] += wk * w * self._read(k, vi[..., c], li[..., a], t, interpolation)[..., :3]
+                out[..., 3:] += wk * vw[..., c, None] * self._read(k, vi[..., c], extra, t, interpolation)[..., 3:]
+        return out
 
-    def ambient_response(self, uv, view, *, tiling: float = 1.0, interpolation: str = "closest") -> np.ndarray:
+    def ambient_response(self, uv, view, *, tiling: float = 1.0, interpolation: str = "closest",
+                         lod=None) -> np.ndarray:
         """A_rgb (...,3) float64: radiance toward ``view`` under a uniform sky of radiance 1."""
-        v = unit(view)
         t = tile_coordinates(uv, tiling)
+        v = np.broadcast_to(units(view), t.shape[:-1] + (3,))
         vi, vw = grid_taps(v, self.grid_views)
         extra = self.tiles.shape[1] - 1
-        return sum(vw[c] * sample(self.tiles[vi[c], extra, ..., :3].astype(np.float64), t, interpolation)
-                   for c in range(4))
+        out = np.zeros(t.shape[:-1] + (3,))
+        for k, wk in self._level_blend(t, interpolation, lod):
+            for c in range(4):
+                out += wk * vw[..., c, None] * self._read(k, vi[..., c], extra, t, interpolation)[..., :3]
+        return out
 
     def shade(self, uv, light, view, irradiance=(1.0, 1.0, 1.0), *, tiling: float = 1.0, strength: float = 1.0,
               tint=(1.0, 1.0, 1.0), ambient=(0.0, 0.0, 0.0), background=(0.0, 0.0, 0.0),
-              interpolation: str = "closest") -> np.ndarray:
-        """Pixel radiance (...,3) float64: the cloth composited over ``background`` (see the class docstring)."""
-        l = unit(light)
-        fa = self.lookup(uv, light, view, tiling=tiling, interpolation=interpolation)
-        amb = self.ambient_response(uv, view, tiling=tiling, interpolation=interpolation)
-        e = np.asarray(irradiance, dtype=np.float64)
-        c = np.asarray(tint, dtype=np.float64) * (e * max(l[2], 0.0) * fa[..., :3]
-                                                  + np.asarray(ambient, dtype=np.float64) * amb)
-        alpha = fa[..., 3:]
+              interpolation: str = "closest", lod=None) -> np.ndarray:
+        """Pixel radiance (...,3) float64 for one light: the cloth composited over ``background`` (class docstring)."""
+        return self.shade_lights(uv, [(light, irradiance)], view, tiling=tiling, strength=strength, tint=tint,
+                                 ambient=ambient, background=background, interpolation=interpolation, lod=lod)
+
+    def shade_lights(self, uv, lights, view, *, tiling: float = 1.0, strength: float = 1.0,
+                     tint=(1.0, 1.0, 1.0), ambient=(0.0, 0.0, 0.0), background=(0.0, 0.0, 0.0),
+                     interpolation: str = "closest", lod=None) -> np.ndarray:
+        """Pixel radiance (...,3) float64 for several lights, what the Per-Light output sums.
+
+        ``lights`` is a sequence of (direction, irradiance): (3,) or (...,3)
+        tangent-frame directions toward the light and (3,) or (...,3) linear
+        RGB irradiance (facing the light, shadows included); ``view`` (3,)
+        or (...,3); ``background`` (3,) or (...,3).
+        """
+        opts = dict(tiling=tiling, interpolation=interpolation, lod=lod)
+        rgb = np.asarray(ambient, dtype=np.float64) * self.ambient_response(uv, view, **opts)
+        alpha = None
+        for light, irradiance in lights:
+            fa = self.lookup(uv, light, view, **opts)
+            cos = np.maximum(units(light)[..., 2:3], 0.0)
+            rgb = rgb + np.asarray(irradiance, dtype=np.float64) * cos * fa[..., :3]
+            alpha = fa[..., 3:]
+        if alpha is None:
+            alpha = self.lookup(uv, (0.0, 0.0, 1.0), view, **opts)[..., 3:]
+        c = np.asarray(tint, dtype=np.float64) * rgb
         a_s = 1.0 - float(strength) * (1.0 - alpha)
         return a_s * c / np.maximum(alpha, BTF_MIN_ALPHA) + (1.0 - a_s) * np.asarray(background, dtype=np.float64)

@@ -14,7 +14,8 @@ from ..core.errors import InputError
 INTERPOLATIONS = ("closest", "linear")
 
 
-def _texel_closest(t: np.ndarray, size: int) -> np.ndarray:
+def texel_closest(t: np.ndarray, size: int) -> np.ndarray:
+    """Index of the texel containing coordinate(s) t (...) on ``size`` texels, wrapped: (...) int64 (Closest)."""
     return np.mod(np.floor(t * size).astype(np.int64), size)
 
 
@@ -28,7 +29,7 @@ def sample(image: np.ndarray, t: np.ndarray, interpolation: str = "closest") -> 
     """
     h, w = image.shape[:2]
     if interpolation == "closest":
-        return image[_texel_closest(t[..., 1], h), _texel_closest(t[..., 0], w)]
+        return image[texel_closest(t[..., 1], h), texel_closest(t[..., 0], w)]
     if interpolation != "linear":
         raise InputError(f"interpolation must be one of {INTERPOLATIONS}, got {interpolation!r}")
     x = t[..., 0] * w - 0.5
@@ -76,4 +77,13 @@ def unit(v) -> np.ndarray:
     n = np.linalg.norm(v)
     if not n > 0:
         raise InputError("directions must be non-zero vectors")
+    return v / n
+
+
+def units(v) -> np.ndarray:
+    """Direction(s) (3,) or (...,3) normalized → float64; InputError for a zero or non-finite vector."""
+    v = np.asarray(v, dtype=np.float64)
+    n = np.linalg.norm(v, axis=-1, keepdims=True)
+    if v.shape[-1:] != (3,) or not np.all(n > 0) or not np.all(np.isfinite(n)):
+        raise InputError("directions must be non-zero (..., 3) vectors")
     return v / n

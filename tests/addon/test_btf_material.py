@@ -81,12 +81,26 @@ def test_group_build_is_idempotent_and_failure_leaves_nothing(btf_bundle, monkey
     g2 = btf_cloth.build(b, image2, model2)
     assert image2 == image, "the atlas image is reused"
     assert g1 == g2 and len(g2.nodes) == n1 and {n.name for n in g2.nodes} == names
-    assert [t.name for t in bpy.data.node_groups] == [btf_cloth.group_name(b.name)]
-    assert tuple(image.size) == ((GRID * GRID + 1) * 18, GRID * GRID * 18)
+    main = btf_cloth.group_name(b.name)
+    assert sorted(t.name for t in bpy.data.node_groups) == [main, f"{main} · levels", f"{main} · taps"]
+    taps = bpy.data.node_groups[f"{main} · taps"]
+    height, width = model.shape
+    assert tuple(image.size) == (width, height) and model.levels == 5  # 16², 8², 4², 2², 1²
+    assert image.filepath.endswith("btf_grid.exr"), "the bundle's prepared atlas, not a derived image"
     inputs = [s.name for s in g2.interface.items_tree if s.item_type == 'SOCKET' and s.in_out == 'INPUT']
-    assert inputs[:4] == ["UV", "Tiling", "Strength", "Tint"]
-    assert sum(n.bl_idname == "ShaderNodeTexImage" for n in g2.nodes) == 4 + 16 * (2 if "Per-Light" in
-                                                                                    [s.name for s in g2.interface.items_tree if s.in_out == 'OUTPUT'] else 1)
+    assert inputs[:8] == ["UV", "Tiling", "Strength", "Tint", "UV Scale", "Pixel Size", "Pixel Angle", "Filter Bias"]
+    outputs = [s.name for s in g2.interface.items_tree if s.in_out == 'OUTPUT']
+    # One shared taps group (4 view taps × 2 levels) used once for the ambient column and 4 times per light output.
+    textures = [n for n in taps.nodes if n.bl_idname == "ShaderNodeTexImage"]
+    assert len(textures) == 8 and not any(n.bl_idname == "ShaderNodeTexImage" for n in g2.nodes)
+    assert {n.interpolation for n in textures} == {'Closest'}, "no hardware mip level from the fract jumps"
+    uses = [n for n in g2.nodes if n.bl_idname == "ShaderNodeGroup" and n.node_tree == taps]
+    assert len(uses) == 1 + 4 * (2 if "Per-Light" in outputs else 1)
+    closest = btf_cloth.build(b, image, model, name="closest", interpolation='Closest')
+    assert sum(n.bl_idname == "ShaderNodeTexImage" for n in bpy.data.node_groups["closest · taps"].nodes) == 4
+    assert "closest · levels" not in bpy.data.node_groups
+    bpy.data.node_groups.remove(closest)
+    bpy.data.node_groups.remove(bpy.data.node_groups["closest · taps"])
 
     def broken(*args, **kwargs):
         raise RuntimeError("boom")
@@ -111,7 +125,7 @@ def test_apply_picks_btf_and_remove_cleans_up(btf_bundle):
     targets = {n.target for n in mat.node_tree.nodes if n.bl_idname == "ShaderNodeOutputMaterial"}
     assert targets == {'EEVEE', 'CYCLES'}
     if hasattr(mat, "surface_render_method"):
-        assert mat.surface_render_method == 'BLENDED'
+        assert mat.surface_render_method == 'DITHERED'
     n_images = len(bpy.data.images)
     assert bpy.ops.loomlight.apply_material() == {'FINISHED'}
     assert len(bpy.data.images) == n_images and len(bpy.data.materials) == 1
@@ -125,7 +139,8 @@ def test_apply_picks_btf_and_remove_cleans_up(btf_bundle):
     assert not any(img.get("loomlight_file") for img in bpy.data.images)
 
 
-@pytest.mark.parametrize("damage", ["garbage_exr", "missing_exr", "wrong_tiles"])
+@pytest.mark.parametrize("damage", ["garbage_exr", "missing_exr", "wrong_levels", "old_garbage_exr",
+                                    "old_missing_exr", "old_wrong_tiles"])
 def test_corrupt_bundle_is_reported_and_changes_nothing(btf_bundle, tmp_path, damage):
     import json
 
@@ -133,13 +148,20 @@ def test_corrupt_bundle_is_reported_and_changes_nothing(btf_bundle, tmp_path, da
     shutil.copytree(btf_bundle, copy)
     bpy.ops.mesh.primitive_plane_add()
     assert bpy.ops.loomlight.load_bundle(filepath=str(copy)) == {'FINISHED'}
-    if damage == "garbage_exr":
-        (copy / "btf.exr").write_bytes(b"garbage")
-    elif damage == "missing_exr":
-        (copy / "btf.exr").unlink()
-    else:
-        manifest = json.loads((copy / "bundle.json").read_text())
+    manifest = json.loads((copy / "bundle.json").read_text())
+    if damage.startswith("old_"):  # a bundle baked before the prepared atlas: the btf is resampled
+        del manifest["products"]["btf_grid"]
+        (copy / "bundle.json").write_text(json.dumps(manifest))
+    exr = "btf.exr" if damage.startswith("old_") else "btf_grid.exr"
+    if damage.endswith("garbage_exr"):
+        (copy / exr).write_bytes(b"garbage")
+    elif damage.endswith("missing_exr"):
+        (copy / exr).unlink()
+    elif damage == "old_wrong_tiles":
         manifest["products"]["btf"]["views"] = manifest["products"]["btf"]["views"][:3]
+        (copy / "bundle.json").write_text(json.dumps(manifest))
+    else:
+        manifest["products"]["btf_grid"]["levels"] = 2
         (copy / "bundle.json").write_text(json.dumps(manifest))
     before = data_state()
     with pytest.raises(RuntimeError) as info:
@@ -147,6 +169,45 @@ def test_corrupt_bundle_is_reported_and_changes_nothing(btf_bundle, tmp_path, da
     print(f"{damage}: {info.value}")
     assert "Traceback" not in str(info.value) and str(copy) in str(info.value)
     assert data_state() == before
+
+
+def test_a_bundle_without_the_prepared_atlas_is_resampled_once_and_cached(btf_bundle, tmp_path, monkeypatch):
+    """An old bundle (no btf_grid): the first apply resamples and caches atomically; later applies only load."""
+    import json
+
+    from loomlight.addon.data import bundle_images
+    from loomlight.addon.nodes import materials
+    from loomlight.precompute import bundle
+    from loomlight.precompute.shading import BTFCloth
+
+    old = tmp_path / "old.loom"
+    shutil.copytree(btf_bundle, old)
+    manifest = json.loads((old / "bundle.json").read_text())
+    del manifest["products"]["btf_grid"]
+    (old / "bundle.json").write_text(json.dumps(manifest))
+    (old / "btf_grid.exr").unlink()
+    b = bundle.open(old)
+    mat = materials.build_btf_material(b, bpy.context.scene)
+    cache = sorted((tmp_path / "old.loom.cache").iterdir())
+    assert [p.name for p in cache] == [bundle_images.btf_cache_file(b, GRID, GRID).name]
+    assert not list((tmp_path / "old.loom.cache").glob(".*")), "no temporary files left"
+    fresh = BTFCloth.from_btf(b.btf)
+    cached = bundle_images.btf_model(b)
+    for got, want in zip(cached.levels, fresh.levels):
+        np.testing.assert_allclose(got, want, rtol=2e-3, atol=1e-4)
+    # A new file (a new session): the cache is loaded, nothing is resampled.
+    bpy.data.materials.remove(mat)
+    bpy.ops.wm.read_homefile(use_empty=True)
+    monkeypatch.setattr(BTFCloth, "from_btf", classmethod(lambda *a, **k: pytest.fail("resampled again")))
+    img, layout = bundle_images.btf_image(bundle.open(old))
+    assert img.filepath.endswith(cache[0].name) and layout.levels == 5
+    materials.build_btf_material(bundle.open(old), bpy.context.scene)
+    # A rebake (another manifest): a new cache file replaces the old one.
+    monkeypatch.undo()
+    (old / "bundle.json").write_text(json.dumps(manifest, indent=1))
+    materials.build_btf_material(bundle.open(old), bpy.context.scene)
+    again = sorted((tmp_path / "old.loom.cache").iterdir())
+    assert len(again) == 1 and again[0] != cache[0]
 
 
 # -- CPU reference -----------------------------------------------------------------
@@ -207,6 +268,8 @@ def btf_material(bundle_path, plane, *, per_light: bool):
 
     b = bundle.open(bundle_path)
     mat = materials.build_btf_material(b, bpy.context.scene, interpolation='Closest', tiling=TILING, grid=GRID)
+    # Blended composites the holes exactly in one sample (the formula is checked); the materials are Dithered.
+    mat.surface_render_method = 'BLENDED'
     plane.data.materials.append(mat)
     if not per_light:
         group = mat.node_tree.nodes[btf_cloth.group_name(b.name)]
@@ -250,6 +313,16 @@ def test_per_light_eevee_matches_cpu_model_and_shows_the_holes(btf_bundle, tmp_p
     assert np.all(gpu[holes][:, 2] > gpu[holes][:, 0]), "blue background through the holes"
     closed = reference(model, sun, strength=0.0)  # holes closed: the yarn colour there
     assert np.all(np.abs(closed[holes] - bg).max(axis=-1) > np.abs(gpu[holes] - bg).max(axis=-1))
+    # Dithered (the materials' mode): opaque texels exact, partly covered ones converge to the blend.
+    mat.surface_render_method = 'DITHERED'
+    bpy.context.scene.eevee.taa_render_samples = 32
+    bpy.context.scene.render.filter_size = 0.0  # the samples of each pixel only (texel = pixel here)
+    dithered, ddiff = _cloth.render_against(tmp_path / "btf_dithered.png", ref, "BTF per-light, dithered, 32 samples")
+    full = alpha > 1.0 - 1e-3
+    print(f"dithered: {full.sum()} opaque pixels max {ddiff[full].max() * 255:.2f}/255; "
+          f"partly covered mean {ddiff[~full].mean() * 255:.2f}/255")
+    assert full.sum() >= 16 and ddiff[full].max() <= TOLERANCE + 1e-6
+    assert ddiff[~full].mean() <= 6.0 / 255.0
 
 
 @pytest.mark.slow
@@ -260,6 +333,34 @@ def test_key_light_eevee_matches_cpu_model(btf_bundle, tmp_path):
     btf_material(btf_bundle, plane, per_light=False)
     _gpu, diff = _cloth.render_against(tmp_path / "btf_key_light.png", reference(open_model(btf_bundle), sun),
                                        "BTF key light")
+    assert diff.max() <= TOLERANCE + 1e-6
+
+
+@pytest.mark.slow
+def test_mipmap_levels_on_a_flat_plane_match_the_cpu_model(btf_bundle, tmp_path):
+    """Tiling 6 on 32 px: λ = log2(3) ≈ 1.58 from the ortho camera's driven Pixel Size: levels 1 and 2 blended."""
+    from loomlight.addon.nodes import btf_cloth, materials
+    from loomlight.precompute import bundle
+    from loomlight.precompute import shading
+
+    plane, sun = _cloth.plane_scene(SIZE, sun_rotation=(40.0, 0.0, 20.0), strength=2.5)
+    world_colour(WORLD)
+    b = bundle.open(btf_bundle)
+    mat = materials.build_btf_material(b, bpy.context.scene, tiling=6.0, uv_scale=(2.0, 2.0))
+    mat.surface_render_method = 'BLENDED'
+    plane.data.materials.append(mat)
+    node = mat.node_tree.nodes[btf_cloth.group_name(b.name)]
+    bpy.context.view_layer.update()
+    assert node.inputs["Pixel Size"].default_value == pytest.approx(2.0 / SIZE)
+    assert node.inputs["Pixel Angle"].default_value == 0.0
+    model = shading.BTFCloth.from_bundle(b)
+    lod = shading.footprint_lod(model.resolution, 5.0, 1.0, 6.0 / 2.0, pixel_size=2.0 / SIZE)
+    assert 1.0 < lod < 2.0
+    light = np.array(sun.matrix_world.to_3x3().col[2])
+    lin = model.shade(shading.pixel_uvs(SIZE, SIZE), light, (0.0, 0.0, 1.0), sun.data.energy * np.ones(3),
+                      tiling=6.0, ambient=WORLD, background=WORLD, interpolation="mipmap", lod=lod)
+    ref = np.round(shading.to_srgb(lin) * 255.0) / 255.0
+    _gpu, diff = _cloth.render_against(tmp_path / "btf_mipmap.png", ref, "BTF mipmap levels (per-light)")
     assert diff.max() <= TOLERANCE + 1e-6
 
 
@@ -324,7 +425,7 @@ def test_distance_blend_is_built_idempotently_from_the_same_bundle(lod_bundle):
     assert brdf_level.group_name(b.name) in {n.name for n in brdf.node_tree.nodes}
     assert list(far["loomlight_btf_grid"]) == [GRID, GRID], "the BTF material's grids are kept"
     if hasattr(brdf, "surface_render_method"):
-        assert brdf.surface_render_method == 'BLENDED'
+        assert brdf.surface_render_method == 'DITHERED'
 
 
 def test_distance_blend_needs_the_brdf_and_changes_nothing_without_it(btf_bundle):
@@ -345,7 +446,9 @@ def test_far_level_eevee_matches_the_cpu_model(lod_bundle, tmp_path):
 
     plane, sun = _cloth.plane_scene(SIZE, sun_rotation=(45.0, 0.0, 60.0), strength=2.5)
     world_colour(WORLD)
-    plane.data.materials.append(lod_material(lod_bundle, near=0.5, far=1.0))
+    mat = lod_material(lod_bundle, near=0.5, far=1.0)
+    mat.surface_render_method = 'BLENDED'  # the exact compositing of the holes in one sample
+    plane.data.materials.append(mat)
     ref = reference(brdf_level.level_model(bundle.open(lod_bundle), (GRID, GRID)), sun)
     _gpu, diff = _cloth.render_against(tmp_path / "btf_far.png", ref, "BTF far level (per-light)")
     assert ref.max() > 0.2

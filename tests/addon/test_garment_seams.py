@@ -1,0 +1,333 @@
+"""BTF cloth on a draped garment: no seams, streaks or sparkle (issue 16), EEVEE against its CPU twin and Cycles.
+
+The draped panel of ``workers/garment_scene.py`` (folds: normals and UV
+tangents turn across the image; a sun and an area light, both with
+shadows) wears the BTF material of the tiny plain-weave BTF, hole strength
+0 (opaque: what is compared is the BTF lookup, not the compositing), Tiling
+6 so a tile spans about 8 pixels and the footprint level λ runs between
+about 0.5 and 2 (the level blend is exercised everywhere).
+
+The CPU twin (``BTFCloth.shade_lights`` with ``interpolation="mipmap"``) is
+evaluated per pixel with the garment's own quantities, rendered by EEVEE
+from the same scene at the same pixel centres (1 sample, no pixel filter):
+AOVs of the UV, normal, tangent, position and incoming direction, and per
+light (the other one hidden) the light direction and the irradiance with
+its shadow from the same per-light nodes the group uses
+(``addon/nodes/lights.per_light_terms``). The footprint level comes from
+``precompute.shading.footprint_lod`` with the camera's pixel angle.
+
+Checks: per-pixel difference to the twin (mean, share above 3/255); the
+pixels on tile borders no worse than the others (a seam or streak there
+would show); the left and right halves' brightness ratio as the twin's
+(the reported bug: a bright left and a dark right half); the key-light mode
+against its twin (the key light is the area light: no shadows in that
+mode); Cycles (Key Light output) against EEVEE's key-light render with
+region means; and, so the test is known to catch the old artefact, the
+same group read on level 0 with its texture nodes switched to Linear
+(hardware mip levels from the ``fract`` and cell jumps: the sampling
+before issue 16) fails the same comparison.
+
+``LOOMLIGHT_DOC_IMAGES=1`` also writes the difference image to
+``docs/images/garment-btf-eevee-vs-twin.png``.
+"""
+
+import math
+import os
+
+import bpy
+import numpy as np
+import pytest
+
+from tests.addon import _cloth
+
+SIZE = 64
+TILING = 6.0
+#: Lights of the draped scene: 2 (sun + area); ``LOOMLIGHT_GARMENT_LIGHTS=4`` adds a point and a spot light.
+LIGHTS = int(os.environ.get("LOOMLIGHT_GARMENT_LIGHTS", "2"))
+AMBIENT = 0.05  # the scene's world: white × 0.05
+DOC_IMAGE = _cloth.REPO / "docs/images/garment-btf-eevee-vs-twin.png"
+
+pytestmark = pytest.mark.slow
+
+
+@pytest.fixture(scope="module")
+def btf_bundle(source_addon, tmp_path_factory):
+    return _cloth.bake_tiny_btf(tmp_path_factory.mktemp("garment_btf"))
+
+
+# -- scene and passes ----------------------------------------------------------------------------------------
+
+
+def garment_scene():
+    from loomlight.workers import garment_scene as gs
+
+    parts = gs.build_draped_panel(resolution=48, lights=LIGHTS, size_px=SIZE, samples=1)
+    scene = bpy.context.scene
+    scene.render.filter_size = 0.0  # every pixel is its centre sample, as the twin
+    settings = scene.render.image_settings
+    if hasattr(settings, "media_type"):  # Blender 5.x: multilayer EXR is a media type
+        settings.media_type = 'MULTI_LAYER_IMAGE'
+    settings.file_format = 'OPEN_EXR_MULTILAYER'
+    scene.render.image_settings.color_depth = '32'
+    return parts
+
+
+def render_layers(path) -> dict:
+    """Render to a multilayer EXR; pass name → (H, W, C) float array, row 0 at the bottom."""
+    import OpenImageIO as oiio
+
+    scene = bpy.context.scene
+    scene.render.filepath = str(path)
+    bpy.ops.render.render(write_still=True)
+    out = {}
+    first = oiio.ImageBuf(str(path))
+    for i in range(first.nsubimages):
+        buf = oiio.ImageBuf(str(path), i, 0)
+        name = buf.spec().channelnames[0].split(".")[-2]
+        out[name] = buf.get_pixels(oiio.FLOAT)[::-1]
+    return out
+
+
+AOVS = ("uv", "nrm", "tan", "pos", "inc")
+
+
+def probe_material(what: str):
+    """AOVs of the garment's frame; the surface renders per light the direction (``"direction"``) or irradiance."""
+    from loomlight.addon.nodes.graph import Graph
+    from loomlight.addon.nodes.lights import light_accumulation, per_light_terms
+
+    mat = bpy.data.materials.new(f"probe {what}")
+    tree = mat.node_tree
+    tree.nodes.clear()
+    g = Graph(tree)
+    geo = g.node("ShaderNodeNewGeometry")
+    tan = g.node("ShaderNodeTangent", direction_type='UV_MAP')
+    uv = g.node("ShaderNodeUVMap")
+    sockets = dict(uv=uv.outputs[0], nrm=geo.outputs["Normal"], tan=tan.outputs["Tangent"],
+                   pos=geo.outputs["Position"], inc=geo.outputs["Incoming"])
+    layer = bpy.context.view_layer
+    for name in AOVS:
+        if name not in layer.aovs:
+            aov = layer.aovs.add()
+            aov.name, aov.type = name, 'COLOR'
+        node = g.node("ShaderNodeOutputAOV", aov_name=name)
+        g.feed(node.inputs["Color"], sockets[name])
+    l, e = per_light_terms(g, geo.outputs["Normal"])
+    value = e if what == "irradiance" else g.vadd(g.scale(l, 0.5), (0.5, 0.5, 0.5))
+    out = g.node("ShaderNodeOutputMaterial")
+    tree.links.new(light_accumulation(g, value), out.inputs["Surface"])
+    return mat
+
+
+def only(lights, keep):
+    for ob in lights:
+        ob.hide_render = ob is not keep
+
+
+def garment_passes(parts, folder) -> dict:
+    """The garment's per-pixel quantities, rendered: frame AOVs and per light (direction, irradiance)."""
+    garment, lights = parts["garment"], parts["lights"]
+    out = {}
+    for what in ("direction", "irradiance"):
+        garment.data.materials.clear()
+        garment.data.materials.append(probe_material(what))
+        for ob in lights:
+            only(lights, ob)
+            layers = render_layers(folder / f"probe-{what}-{ob.name}.exr")
+            rgb = layers["Combined"][..., :3].astype(np.float64)
+            out[(ob.name, what)] = 2.0 * rgb - 1.0 if what == "direction" else rgb
+            out.update({k: layers[k].astype(np.float64) for k in AOVS})
+    for ob in lights:
+        ob.hide_render = False
+    garment.data.materials.clear()
+    return out
+
+
+def tangent_frame(p):
+    n = p["nrm"][..., :3] / np.linalg.norm(p["nrm"][..., :3], axis=-1, keepdims=True).clip(1e-12)
+    t0 = p["tan"][..., :3]
+    t = t0 - n * np.sum(n * t0, axis=-1, keepdims=True)
+    t /= np.linalg.norm(t, axis=-1, keepdims=True).clip(1e-12)
+    return t, np.cross(n, t), n
+
+
+def to_tangent(d, frame):
+    t, b, n = frame
+    return np.stack([np.sum(d * t, -1), np.sum(d * b, -1), np.sum(d * n, -1)], -1)
+
+
+def interior(p):
+    """Garment pixels whose four neighbours are garment too (no silhouette pixels)."""
+    m = p["uv"][..., 3] > 0.5
+    inner = m.copy()
+    inner[1:] &= m[:-1]
+    inner[:-1] &= m[1:]
+    inner[:, 1:] &= m[:, :-1]
+    inner[:, :-1] &= m[:, 1:]
+    return inner
+
+
+def footprint(p, model, camera):
+    from loomlight.precompute.shading import footprint_lod
+
+    scene = bpy.context.scene
+    cam = camera.data
+    angle = cam.sensor_width / (cam.lens * max(scene.render.resolution_x, scene.render.resolution_y))
+    dist = np.linalg.norm(p["pos"][..., :3] - np.array(camera.matrix_world.translation), axis=-1)
+    inc = p["inc"][..., :3] / np.linalg.norm(p["inc"][..., :3], axis=-1, keepdims=True).clip(1e-12)
+    n = tangent_frame(p)[2]
+    return footprint_lod(model.resolution, dist, np.sum(inc * n, -1), TILING / 1.2, pixel_angle=angle)
+
+
+def twin(p, model, lights, camera, *, key_light=None, interpolation="mipmap"):
+    """The CPU twin at every pixel: per-light (the probes' lights) or the key light (no shadows)."""
+    from loomlight.precompute.shading import local_light
+
+    frame = tangent_frame(p)
+    inc = p["inc"][..., :3]
+    if key_light is None:
+        terms = [(to_tangent(p[(ob.name, "direction")], frame), p[(ob.name, "irradiance")]) for ob in lights]
+    else:
+        m = key_light.matrix_world
+        l, e = local_light(key_light.data.type, key_light.data.energy, key_light.data.color,
+                           np.array(m.translation), np.array(m.col[2][:3]), p["pos"][..., :3])
+        terms = [(to_tangent(l, frame), e)]
+    uv = p["uv"][..., :2]
+    ok = p["uv"][..., 3] > 0.5
+    safe = lambda d: np.where(ok[..., None], d, (0.0, 0.0, 1.0))  # noqa: E731 - background pixels
+    terms = [(safe(l), e) for l, e in terms]
+    lin = model.shade_lights(uv, terms, safe(to_tangent(inc, frame)), tiling=TILING, strength=0.0,
+                             ambient=(AMBIENT,) * 3, interpolation=interpolation,
+                             lod=np.where(ok, footprint(p, model, camera), 0.0))
+    return lin
+
+
+def srgb(x):
+    from loomlight.precompute.shading import to_srgb
+
+    return to_srgb(x)
+
+
+def border_pixels(p):
+    """Pixels whose tile coordinate is within about half a pixel of a tile border (where a seam would be)."""
+    t = np.mod(p["uv"][..., :2] * TILING, 1.0)
+    return (np.minimum(t, 1.0 - t) < 0.06).any(axis=-1)
+
+
+def report(label, render, ref, mask, border):
+    diff = np.abs(srgb(render) - srgb(ref)).max(axis=-1)
+    stats = dict(mean=diff[mask].mean() * 255, above3=(diff[mask] > 3 / 255).mean(),
+                 border=diff[mask & border].mean() * 255, inner=diff[mask & ~border].mean() * 255)
+    half = mask.shape[1] // 2
+    lum = lambda x: srgb(x).mean(axis=-1)  # noqa: E731
+    left, right = mask.copy(), mask.copy()
+    left[:, half:] = False
+    right[:, :half] = False
+    stats["halves_render"] = lum(render)[left].mean() / lum(render)[right].mean()
+    stats["halves_twin"] = lum(ref)[left].mean() / lum(ref)[right].mean()
+    print(f"{label}: mean |EEVEE − twin| {stats['mean']:.2f}/255, {100 * stats['above3']:.1f}% above 3/255, "
+          f"tile borders {stats['border']:.2f}/255 vs inside {stats['inner']:.2f}/255, left/right "
+          f"{stats['halves_render']:.3f} (twin {stats['halves_twin']:.3f}), {int(mask.sum())} pixels")
+    return diff, stats
+
+
+def write_difference_image(path, render, ref, diff, mask):
+    """EEVEE | twin | 10 × |difference| side by side (sRGB, 4× nearest), for docs/images."""
+    from loomlight.precompute.core.images import write_image
+
+    d = np.where(mask, np.clip(diff * 10.0, 0, 1), 0.0)[..., None].repeat(3, -1)
+    row = np.concatenate([srgb(render), srgb(np.where(mask[..., None], ref, render)), d], axis=1)
+    write_image(str(path), np.kron(row, np.ones((4, 4, 1))), dtype="uint8", channels=list("RGB"))
+
+
+# -- the tests -----------------------------------------------------------------------------------------------
+
+
+def btf_garment_material(btf_bundle, parts):
+    from loomlight.addon.nodes import btf_cloth, materials
+    from loomlight.precompute import bundle
+
+    b = bundle.open(btf_bundle)
+    mat = materials.build_btf_material(b, bpy.context.scene, tiling=TILING, uv_scale=(1.2, 1.2))
+    parts["garment"].data.materials.append(mat)
+    node = mat.node_tree.nodes[btf_cloth.group_name(b.name)]
+    node.inputs["Strength"].default_value = 0.0
+    return mat, node
+
+
+def test_draped_garment_matches_the_twin_without_seams_and_cycles(btf_bundle, tmp_path):
+    from loomlight.addon.data.bundle_images import btf_model
+    from loomlight.precompute import bundle
+
+    parts = garment_scene()
+    scene = bpy.context.scene
+    camera, lights = parts["camera"], parts["lights"]
+    p = garment_passes(parts, tmp_path)
+    model = btf_model(bundle.open(btf_bundle))
+    mask, border = interior(p), border_pixels(p)
+    assert mask.sum() > 0.3 * SIZE * SIZE and (mask & border).sum() > 100
+    lod = footprint(p, model, camera)[mask]
+    print(f"footprint level over the garment: {lod.min():.2f} … {lod.max():.2f}")
+    assert lod.min() < 1.0 < lod.max(), "the levels blend across the garment"
+    mat, node = btf_garment_material(btf_bundle, parts)
+    # The drivers give the node what the twin assumes.
+    bpy.context.view_layer.update()
+    cam = camera.data
+    assert node.inputs["Pixel Angle"].default_value == pytest.approx(cam.sensor_width / (cam.lens * SIZE), rel=1e-5)
+    assert node.inputs["Pixel Size"].default_value == 0.0
+    assert tuple(node.inputs["UV Scale"].default_value)[:2] == pytest.approx((1.2, 1.2))
+
+    # Per-light mode: both lights with their shadows.
+    render = render_layers(tmp_path / "btf-per-light.exr")["Combined"][..., :3]
+    ref = twin(p, model, lights, camera)
+    assert srgb(ref)[mask].mean() > 0.15, "the garment should be lit"
+    diff, s = report(f"garment, per-light, {LIGHTS} lights", render, ref, mask, border)
+    write_difference_image(tmp_path / "garment-diff.png", render, ref, diff, mask)
+    if os.environ.get("LOOMLIGHT_DOC_IMAGES"):
+        write_difference_image(DOC_IMAGE, render, ref, diff, mask)
+    assert s["mean"] < 1.0 and s["above3"] < 0.03
+    assert s["border"] < 1.5 * s["inner"] + 0.5, "tile borders no worse than the rest: no seams or streaks"
+    assert s["halves_render"] == pytest.approx(s["halves_twin"], rel=0.03), "no bright/dark halves"
+
+    # Key-light mode: the strongest light (the area light), no shadows in that mode.
+    key = mat.loomlight.key_light
+    assert key == "garment area"
+    tree = mat.node_tree
+    tree.links.new(node.outputs["Key Light"], tree.nodes["EEVEE Output"].inputs["Surface"])
+    key_render = render_layers(tmp_path / "btf-key.exr")["Combined"][..., :3]
+    key_ref = twin(p, model, lights, camera, key_light=scene.objects[key])
+    _, k = report("garment, key light", key_render, key_ref, mask, border)
+    assert k["mean"] < 1.0 and k["above3"] < 0.03
+    assert k["border"] < 1.5 * k["inner"] + 0.5
+    assert k["halves_render"] == pytest.approx(k["halves_twin"], rel=0.03)
+
+    # Cycles renders the Key Light output: region means as EEVEE's key-light render (noise and AA aside).
+    scene.render.engine = 'CYCLES'
+    scene.cycles.device = 'CPU'
+    scene.cycles.samples = 16
+    scene.cycles.use_denoising = False
+    scene.render.filter_size = 1.5
+    cycles = render_layers(tmp_path / "btf-cycles.exr")["Combined"][..., :3]
+    blocks = lambda x: np.array([[srgb(x)[i:i + 8, j:j + 8][mask[i:i + 8, j:j + 8]].mean()  # noqa: E731
+                                  if mask[i:i + 8, j:j + 8].sum() > 32 else np.nan
+                                  for j in range(0, SIZE, 8)] for i in range(0, SIZE, 8)])
+    bc, be = blocks(cycles), blocks(key_render)
+    block_diff = np.nanmax(np.abs(bc - be)) * 255
+    print(f"Cycles vs EEVEE key light: largest 8×8 block mean difference {block_diff:.2f}/255")
+    assert block_diff < 6.0
+
+    # The old artefact is caught: level 0 (Filter Bias −100) read with hardware Linear — mip levels from the
+    # fract and cell jumps, bilinear taps across cells: the sampling before issue 16 — against its own twin
+    # (bilinear on level 0) fails the checks the new sampling passes (measured: 7–33/255 mean, two thirds of
+    # the pixels above 3/255; how far off depends on the mip chain llvmpipe made).
+    scene.render.engine = 'BLENDER_EEVEE'
+    scene.render.filter_size = 0.0
+    tree.links.new(node.outputs["Per-Light"], tree.nodes["EEVEE Output"].inputs["Surface"])
+    node.inputs["Filter Bias"].default_value = -100.0
+    for n in node.node_tree.nodes:
+        if n.bl_idname == "ShaderNodeTexImage":
+            n.interpolation = 'Linear'
+    old = render_layers(tmp_path / "btf-linear.exr")["Combined"][..., :3]
+    _, o = report("garment, hardware Linear on level 0 (the old sampling)", old,
+                  twin(p, model, lights, camera, interpolation="linear"), mask, border)
+    assert o["mean"] > 10.0 * s["mean"] and o["above3"] > 0.3, "the comparison sees the old artefact"
