@@ -25,6 +25,8 @@ ALGORITHMS = (
 SHADINGS = (
     ('VOLUME', "Volume", "The volume's colour and opacity as they are (Fig. 10.11a)"),
     ('LIT', "Lit", "Simple per-pixel lighting from the opacity gradient (Fig. 10.11c)"),
+    ('KNIT', "Knitwear", "A bundle's knit volume with Banks shading, self-shadows and chart colours (chapter 9, "
+                         "Fig. 10.14); lit by the scene's key light"),
 )
 
 

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import gpu
 
-__all__ = ["ALGORITHMS", "SOURCE_DIR", "program", "free", "ShaderError"]
+__all__ = ["ALGORITHMS", "FRAGMENTS", "SOURCE_DIR", "program", "free", "ShaderError"]
 
 #: shaders/ at the root of the extension package.
 SOURCE_DIR = Path(__file__).resolve().parents[2] / "shaders" / "slicing"
@@ -25,6 +25,13 @@ ALGORITHMS = {
     'HYBRID': ("hybrid.vert.glsl", (('FLOAT', 'prism_id'), ('FLOAT', 'edge_id'), ('FLOAT', 'plane_index'))),
     'HARDWARE': ("hardware.vert.glsl", (('FLOAT', 'vid'),)),
 }
+
+#: Fragment programs → (source, samplers after the shared ones).
+FRAGMENTS = {
+    'VOLUME': ("volume.frag.glsl", ("volume",)),
+    'KNIT': ("knit.frag.glsl", ("knit_a", "knit_b", "knit_c", "knit_shadow", "knit_params", "knit_chart")),
+}
+KNIT_3D = {"knit_a", "knit_b", "knit_c", "knit_shadow"}
 
 _cache: dict = {}
 
@@ -37,8 +44,9 @@ def _source(name: str) -> str:
     return (SOURCE_DIR / name).read_text(encoding="utf-8")
 
 
-def _create_info(algorithm: str):
+def _create_info(algorithm: str, fragment: str):
     vert_name, inputs = ALGORITHMS[algorithm]
+    frag_name, samplers = FRAGMENTS[fragment]
     info = gpu.types.GPUShaderCreateInfo()
     for slot, (kind, name) in enumerate(inputs):
         info.vertex_in(slot, kind, name)
@@ -54,26 +62,31 @@ def _create_info(algorithm: str):
     info.push_constant('VEC4', "shade")   # opacity scale, step ratio, ambient, shading mode
     info.push_constant('VEC4', "light")   # xyz direction toward the light, w: test against the scene depth
     info.sampler(0, 'FLOAT_2D', "prisms")
-    info.sampler(1, 'FLOAT_3D', "volume")
-    info.sampler(2, 'FLOAT_2D', "scene_depth")
+    info.sampler(1, 'FLOAT_2D', "scene_depth")
+    for slot, name in enumerate(samplers, start=2):
+        info.sampler(slot, 'FLOAT_3D' if name in KNIT_3D or name == "volume" else 'FLOAT_2D', name)
     info.fragment_out(0, 'VEC4', "color")
     info.vertex_source(_source("prism_fetch.glsl") + "\n" + _source(vert_name))
-    info.fragment_source(_source("volume.frag.glsl"))
+    info.fragment_source(_source(frag_name))
     return info
 
 
-def program(algorithm: str):
-    """The compiled program of one algorithm ('SOFTWARE', 'HYBRID' or 'HARDWARE'), built on first use."""
+def program(algorithm: str, fragment: str = 'VOLUME'):
+    """The compiled program of an algorithm ('SOFTWARE', 'HYBRID', 'HARDWARE') and a fragment stage
+    ('VOLUME': colour and opacity, optionally lit; 'KNIT': the knitwear model), built on first use."""
     if algorithm not in ALGORITHMS:
         raise ShaderError(f"unknown slicing algorithm {algorithm!r} (choose from {', '.join(ALGORITHMS)})")
-    if algorithm not in _cache:
+    if fragment not in FRAGMENTS:
+        raise ShaderError(f"unknown slice shading {fragment!r} (choose from {', '.join(FRAGMENTS)})")
+    key = (algorithm, fragment)
+    if key not in _cache:
         try:
-            _cache[algorithm] = gpu.shader.create_from_info(_create_info(algorithm))
+            _cache[key] = gpu.shader.create_from_info(_create_info(algorithm, fragment))
         except Exception as e:  # the GPU module raises plain Exceptions with the compiler log
             first = next((line.strip() for line in str(e).splitlines() if line.strip()), "no compiler message")
             raise ShaderError(f"the {algorithm.lower()} slicing shader does not compile on the "
                               f"{gpu.platform.backend_type_get()} backend: {first}") from e
-    return _cache[algorithm]
+    return _cache[key]
 
 
 def free() -> None:

@@ -93,15 +93,23 @@ class SlicedVolume:
         The volume: linear colour and opacity per voxel (straight alpha).
     """
 
-    def __init__(self, prisms: slicing.Prisms, rgba: np.ndarray):
+    def __init__(self, prisms: slicing.Prisms, rgba: np.ndarray = None, *, knit=None, depth_voxels: int = None):
+        if (rgba is None) == (knit is None):
+            raise ValueError("a sliced volume needs either RGBA voxels or knit textures")
         self.prisms = prisms
-        self.depth_voxels = int(rgba.shape[0])
+        self.knit = knit
+        self.depth_voxels = int(rgba.shape[0] if rgba is not None else depth_voxels)
         self.prism_texture = textures.prism_texture(prisms)
-        self.volume_texture = textures.volume_texture(rgba)
+        self.volume_texture = textures.volume_texture(rgba) if rgba is not None else None
         self._hardware_batch = None
         thickness = np.linalg.norm(prisms.top - prisms.base, axis=2).mean()
         #: Thickness of one voxel layer in world units: the opacity of a voxel is meant for this step.
         self.voxel_step = float(thickness) / self.depth_voxels
+
+    @property
+    def fragment(self) -> str:
+        """The fragment program: 'KNIT' for the knitwear model, else 'VOLUME'."""
+        return 'KNIT' if self.knit is not None else 'VOLUME'
 
     # -- batches -----------------------------------------------------------------------------------------
     def _hardware(self):
@@ -110,7 +118,8 @@ class SlicedVolume:
             vid = np.arange(6 * p, dtype=np.float32)
             fan = np.array([[0, 1, 2], [0, 2, 3], [0, 3, 4], [0, 4, 5]], dtype=np.int32)
             idx = (fan[None] + 6 * np.arange(p, dtype=np.int32)[:, None, None]).reshape(-1, 3)
-            self._hardware_batch = batch_for_shader(shaders.program('HARDWARE'), 'TRIS', {"vid": vid}, indices=idx)
+            self._hardware_batch = batch_for_shader(shaders.program('HARDWARE', self.fragment), 'TRIS', {"vid": vid},
+                                                     indices=idx)
         return self._hardware_batch
 
     def _software(self, stack):
@@ -121,7 +130,7 @@ class SlicedVolume:
             uvw.append(poly.uvw)
             prism.append(np.repeat(poly.prism, poly.sizes))
             sizes.append(poly.sizes)
-        return self._polygon_batch('SOFTWARE', sizes, {
+        return self._polygon_batch('SOFTWARE', self.fragment, sizes, {
             "position": np.concatenate(pos).astype(np.float32), "volume_coord": np.concatenate(uvw).astype(np.float32),
             "prism_id": np.concatenate(prism).astype(np.float32)})
 
@@ -136,16 +145,17 @@ class SlicedVolume:
             edge.append(e)
             plane.append(np.full(len(p), i))
             sizes.append(s)
-        return self._polygon_batch('HYBRID', sizes, {
+        return self._polygon_batch('HYBRID', self.fragment, sizes, {
             "prism_id": np.concatenate(prism).astype(np.float32), "edge_id": np.concatenate(edge).astype(np.float32),
             "plane_index": np.concatenate(plane).astype(np.float32)})
 
     @staticmethod
-    def _polygon_batch(algorithm, sizes, attributes):
+    def _polygon_batch(algorithm, fragment, sizes, attributes):
         sizes = np.concatenate(sizes) if sizes else np.zeros(0, dtype=np.int64)
         if len(sizes) == 0:
             return None
-        return batch_for_shader(shaders.program(algorithm), 'TRIS', attributes, indices=fan_indices(sizes))
+        return batch_for_shader(shaders.program(algorithm, fragment), 'TRIS', attributes,
+                                indices=fan_indices(sizes))
 
     # -- drawing -----------------------------------------------------------------------------------------
     def draw(self, view_projection: Matrix, view_direction, settings: DrawSettings, scene_depth=None) -> int:
@@ -168,7 +178,7 @@ class SlicedVolume:
             Number of planes drawn.
         """
         stack = slicing.view_planes(self.prisms, view_direction, int(settings.planes))
-        program = shaders.program(settings.algorithm)
+        program = shaders.program(settings.algorithm, self.fragment)
         if settings.algorithm == 'HARDWARE':
             batch = self._hardware()
         elif settings.algorithm == 'HYBRID':
@@ -192,7 +202,11 @@ class SlicedVolume:
         for name, value in uniforms.items():
             _uniform(program, name, value)
         program.uniform_sampler("prisms", self.prism_texture)
-        program.uniform_sampler("volume", self.volume_texture)
+        if self.knit is not None:
+            for name, tex in self.knit.samplers.items():
+                program.uniform_sampler(name, tex)
+        else:
+            program.uniform_sampler("volume", self.volume_texture)
         if scene_depth is not None:
             program.uniform_sampler("scene_depth", scene_depth)
         gpu.state.blend_set('ALPHA_PREMULT')

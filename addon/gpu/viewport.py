@@ -21,7 +21,8 @@ import numpy as np
 from ...precompute.core.errors import LoomlightError
 from . import mesh_prisms, shaders, slicer, volume_sources
 
-__all__ = ["sync", "remove", "draw_objects", "prepared", "is_active", "errors", "on_load_post", "draw_settings"]
+__all__ = ["sync", "remove", "draw_objects", "prepared", "is_active", "errors", "on_load_post", "draw_settings",
+           "key_light"]
 
 _handle = None
 _cache: dict = {}
@@ -32,7 +33,29 @@ errors: dict = {}
 def _settings_key(obj) -> tuple:
     s = obj.loomlight_volume
     return (s.source, s.filepath, s.grid, s.vdb_resolution, tuple(s.color), s.thickness, s.use_vertex_group,
-            s.clamp_thickness, tuple(s.tiling), tuple(map(tuple, obj.matrix_world)))
+            s.clamp_thickness, tuple(s.tiling), s.shading == 'KNIT', tuple(map(tuple, obj.matrix_world)))
+
+
+def key_light(scene) -> tuple:
+    """(direction toward the light (3,), irradiance RGB (3,)) of the scene's key light.
+
+    The key light of the cloth materials (``Scene.loomlight.key_light``) if set, else the first sun, else
+    the first light; a sun gives its strength × colour, other lights their power × colour / (4π d²) at the
+    world origin. Without lights: straight down from above, irradiance 1.
+    """
+    lights = [o for o in scene.objects if o.type == 'LIGHT']
+    name = getattr(getattr(scene, "loomlight", None), "key_light", "")
+    light = next((o for o in lights if o.name == name), None) or \
+        next((o for o in lights if o.data.type == 'SUN'), None) or (lights[0] if lights else None)
+    if light is None:
+        return (0.0, 0.0, 1.0), (1.0, 1.0, 1.0)
+    colour = np.asarray(light.data.color, dtype=np.float64)
+    if light.data.type == 'SUN':
+        direction = np.array(light.matrix_world.to_3x3().col[2][:3])
+        return tuple(direction / np.linalg.norm(direction)), tuple(colour * light.data.energy)
+    position = np.array(light.matrix_world.translation[:3])
+    distance2 = max(float(position @ position), 1e-6)
+    return tuple(position / np.sqrt(distance2)), tuple(colour * light.data.energy / (4 * np.pi * distance2))
 
 
 def prepared(obj, depsgraph):
@@ -44,15 +67,21 @@ def prepared(obj, depsgraph):
     s = obj.loomlight_volume
     prisms, _folded = mesh_prisms.object_prisms(obj, depsgraph, s.thickness, tiling=tuple(s.tiling),
                                                 use_vertex_group=s.use_vertex_group, clamp=s.clamp_thickness)
-    volume = slicer.SlicedVolume(prisms, volume_sources.load_rgba(s))
+    if s.shading == 'KNIT':
+        knit, depth = volume_sources.load_knit(s, key_light(depsgraph.scene))
+        volume = slicer.SlicedVolume(prisms, knit=knit, depth_voxels=depth)
+    else:
+        volume = slicer.SlicedVolume(prisms, volume_sources.load_rgba(s))
     _cache[obj.name] = (key, volume)
     return volume
 
 
-def draw_settings(s) -> slicer.DrawSettings:
-    """The drawing options of an object's settings."""
+def draw_settings(s, scene=None) -> slicer.DrawSettings:
+    """The drawing options of an object's settings (the light from ``scene``'s key light)."""
+    direction = key_light(scene)[0] if scene is not None else (0.3, 0.3, 0.9)
     return slicer.DrawSettings(planes=s.planes, algorithm=s.algorithm, reject=s.reject,
-                               shading=1 if s.shading == 'LIT' else 0, opacity_scale=s.opacity_scale)
+                               shading=1 if s.shading == 'LIT' else 0, opacity_scale=s.opacity_scale,
+                               light_direction=direction)
 
 
 def draw_objects(context) -> None:
@@ -70,7 +99,7 @@ def draw_objects(context) -> None:
             if s is None or not s.enabled or obj.type != 'MESH':
                 continue
             try:
-                prepared(obj, depsgraph).draw(view_projection, forward, draw_settings(s))
+                prepared(obj, depsgraph).draw(view_projection, forward, draw_settings(s, context.scene))
                 errors.pop(obj.name, None)
             except (LoomlightError, shaders.ShaderError) as e:
                 errors[obj.name] = str(e)

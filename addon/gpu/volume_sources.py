@@ -24,8 +24,9 @@ import numpy as np
 from ...precompute import bundle as bundle_mod
 from ...precompute.core.errors import InputError
 from ...precompute.volume.shade import KnitMaterials
+from . import knit_textures
 
-__all__ = ["load_rgba", "bundle_rgba", "npy_rgba", "vdb_rgba", "MAX_VOXELS"]
+__all__ = ["load_rgba", "load_knit", "bundle_rgba", "bundle_volume", "npy_rgba", "vdb_rgba", "MAX_VOXELS"]
 
 #: Largest volume uploaded (voxels): 512³ RGBA half floats would be 1 GiB of GPU memory.
 MAX_VOXELS = 64 * 1024 * 1024
@@ -52,12 +53,17 @@ def npy_rgba(path) -> np.ndarray:
     return _checked(arr, str(path))
 
 
-def bundle_rgba(path) -> np.ndarray:
-    """Colour and opacity of a bundle's ``volume`` product (level 0)."""
+def bundle_volume(path) -> tuple:
+    """(bundle, its knit volume) of a bundle with a ``volume`` product."""
     b = bundle_mod.open(path)
     if "volume" not in b.products:
         raise InputError(f"{path}: the bundle has no 'volume' product (bake it with `python -m precompute volume`)")
-    volume = b.volume
+    return b, b.volume
+
+
+def bundle_rgba(path) -> np.ndarray:
+    """Colour and opacity of a bundle's ``volume`` product (level 0)."""
+    b, volume = bundle_volume(path)
     level = volume.levels[0]
     colour = KnitMaterials.from_bundle(b).fields(level.material)[..., :3]
     if volume.chart is not None:
@@ -169,6 +175,25 @@ def vdb_rgba(path, grid: str = "density", resolution: int = 64, colour=(0.8, 0.8
     rgba[..., :3] = np.asarray(colour, dtype=np.float32)
     rgba[..., 3] = np.clip(values.reshape(z, y, x), 0.0, 1.0)
     return _checked(rgba, str(path))
+
+
+def load_knit(settings, light) -> tuple:
+    """(knit textures, voxel layers) of the bundle an object's settings name, lit by ``light``.
+
+    Parameters
+    ----------
+    settings : LoomlightVolumeSettings
+    light : ((3,), (3,))
+        Direction toward the light and its irradiance (:func:`..gpu.viewport.key_light`).
+    """
+    if settings.source != 'BUNDLE':
+        raise InputError("Knitwear shading needs a Loomlight bundle with a knit volume (Source: Loomlight Bundle)")
+    path = bpy.path.abspath(settings.filepath) if settings.filepath else ""
+    if not path:
+        raise InputError("no volume file is set (Loomlight Volume → File)")
+    b, volume = bundle_volume(path)
+    look = knit_textures.KnitLook(irradiance=tuple(light[1]), ambient=0.0)
+    return knit_textures.knit_textures(volume, KnitMaterials.from_bundle(b), look), volume.shape[0]
 
 
 def load_rgba(settings) -> np.ndarray:

@@ -47,11 +47,12 @@ class LOOMLIGHT_OT_render_slices(bpy.types.Operator):
             depsgraph = context.evaluated_depsgraph_get()
             volumes = [viewport.prepared(o, depsgraph) for o in objects]
             first = objects[0].loomlight_volume
-            settings = viewport.draw_settings(first)
+            settings = viewport.draw_settings(first, scene)
             settings = slicer.DrawSettings(
                 planes=self.planes or settings.planes,
                 algorithm=first.algorithm if self.algorithm == 'OBJECT' else self.algorithm,
-                reject=settings.reject, shading=settings.shading, opacity_scale=settings.opacity_scale)
+                reject=settings.reject, shading=settings.shading, opacity_scale=settings.opacity_scale,
+                light_direction=settings.light_direction)
             render.render_slices(scene, depsgraph, volumes, path, settings)
         except (LoomlightError, shaders.ShaderError) as e:
             self.report({'ERROR'}, str(e))

@@ -223,3 +223,95 @@ def test_bad_volume_settings_are_one_error(source_addon, tmp_path):
     with pytest.raises(RuntimeError, match="Draw Volume"):
         bpy.ops.loomlight.render_slices(filepath=str(tmp_path / "x.exr"))
     assert not (tmp_path / "x.exr").exists()
+
+
+def _knit_volume(thickness):
+    """A small synthetic knit volume with two materials, leg/loop roles, 8 shadow directions and a chart."""
+    import importlib
+    model = importlib.import_module("loomlight.precompute.volume.model")
+    shade = importlib.import_module("loomlight.precompute.volume.shade")
+    z, y, x, s = 6, 12, 12, 8
+    zz, yy, xx = np.meshgrid((np.arange(z) + .5) / z, (np.arange(y) + .5) / y, (np.arange(x) + .5) / x, indexing="ij")
+    ang = 2 * np.pi * xx
+    direction = np.stack([np.cos(ang), 0.6 * np.sin(ang), 0.3 + 0 * xx], -1)
+    direction /= np.linalg.norm(direction, axis=-1, keepdims=True)
+    dirs = np.random.default_rng(2).normal(size=(s, 3))
+    dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
+    level = model.VolumeLevel(
+        direction=direction, opacity=(0.3 * (0.5 + 0.5 * np.sin(2 * np.pi * yy)) * (zz < 0.85)).astype(np.float32),
+        material=(xx > 0.5).astype(np.int32), role=(yy > 0.5).astype(np.int8), step=thickness / z,
+        shadow=np.clip(0.5 + 0.5 * np.sin(3 * zz[..., None] + np.arange(s)), 0, 1).astype(np.float32))
+    chart = model.Chart(indices=np.array([[0, 1], [2, 0]]),
+                        palette=np.array([[0.9, 0.2, 0.1], [0.1, 0.7, 0.2], [0.2, 0.3, 0.9]]))
+    volume = model.Volume(levels=(level,), bounds=np.array([[0, 0, 0], [1, 1, thickness]]), directions=dirs,
+                          chart=chart, stitches=(1, 2))
+    materials = shade.KnitMaterials([[0.8, 0.6, 0.4], [0.3, 0.5, 0.8]], [0.3, 0.1], [20.0, 8.0])
+    return volume, materials, shade
+
+
+def test_the_knitwear_model_matches_the_cpu_twin_marched_through_the_shell(gpu_modules, scene_data):
+    """Banks shading, shadow weights per light, chart T_a/T_b: the GPU slices against precompute.volume.shade."""
+    slicer, slicing, reference = gpu_modules
+    from loomlight.addon.gpu import knit_textures
+    _, vp, direction, _, _ = scene_data
+    volume, materials, shade = _knit_volume(THICKNESS)
+    v, f = _sheet()
+    prisms = slicing.Prisms.from_mesh(v, f, np.tile([0, 0, 1.0], (len(v), 1)), THICKNESS, uvs=v[:, :2],
+                                      tiling=(2.0, 2.0))
+    look = knit_textures.KnitLook(irradiance=(2.0, 2.0, 2.0), ambient=0.2)
+    knit = slicer.SlicedVolume(prisms, knit=knit_textures.knit_textures(volume, materials, look), depth_voxels=6)
+    light = np.array([0.4, 0.2, 0.9]) / np.linalg.norm([0.4, 0.2, 0.9])
+    image = _draw(knit, vp, direction, slicer.DrawSettings(planes=300, light_direction=tuple(light)))
+    # Reference: march the rays, shading each sample with the CPU twin (level 0, the same path length).
+    mapping = reference.sheet_mapping((1, 1), THICKNESS, (2, 2))
+    origins, steps, far = _pixel_rays(vp), 1200, 5.9
+    ds = far / steps
+    colour, trans = np.zeros((len(origins), 3)), np.ones(len(origins))
+    for i in range(steps):
+        uvw, inside = mapping(origins + (i + 0.5) * ds * direction)
+        if not inside.any():
+            continue
+        points = np.column_stack([uvw[inside, :2], uvw[inside, 2] * THICKNESS])
+        r = shade.shade(volume, points, light, -direction, materials=materials, irradiance=2.0, ambient=0.2,
+                        spacing=ds / THICKNESS)
+        a = np.zeros(len(origins))
+        a[inside] = r.opacity
+        rad = np.zeros((len(origins), 3))
+        rad[inside] = r.radiance
+        colour += (trans * a)[:, None] * rad
+        trans *= 1 - a
+    ref = np.concatenate([colour, (1 - trans)[:, None]], 1).reshape(SIZE, SIZE, 4)
+    assert ref[..., 3].mean() > 0.1 and ref[..., :3].max() > 0.05
+    diff = np.abs(image - ref)
+    assert diff.mean() <= TOLERANCE, f"mean |Δ| {diff.mean():.5f}"
+    assert np.percentile(diff, 95) <= 2 * TOLERANCE
+
+
+def test_a_baked_knit_volume_bundle_slices_with_the_knitwear_model(gpu_modules, tmp_path):
+    """`python -m precompute volume` → a bundle → Loomlight Volume (Knitwear) on a sphere, drawn by each algorithm."""
+    import subprocess
+    import sys
+    from loomlight.addon.gpu import viewport
+    from tests.addon.conftest import REPO
+    out = tmp_path / "knit.loom"
+    r = subprocess.run([sys.executable, "-m", "precompute", "volume", str(REPO / "presets" / "jersey-wool.toml"),
+                        "--out", str(out), "--size", "16", "16", "4", "--shadow-directions", "8",
+                        "--shadow-rays", "8", "--quiet"], cwd=REPO, capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    bpy.ops.mesh.primitive_uv_sphere_add(radius=1.0, segments=16, ring_count=8)
+    obj = bpy.context.active_object
+    s = obj.loomlight_volume
+    s.source, s.filepath, s.shading, s.thickness, s.tiling = 'BUNDLE', str(out), 'KNIT', 0.1, (12.0, 6.0)
+    volume = viewport.prepared(obj, bpy.context.evaluated_depsgraph_get())
+    assert volume.fragment == 'KNIT' and volume.depth_voxels == 4
+    assert bpy.ops.loomlight.check_volume() == {'FINISHED'}
+    vp, _, _ = _view((0.0, 0.3, -1.0))
+    images = [_draw(volume, vp, (0.0, 0.3, -1.0), gpu_modules[0].DrawSettings(planes=60, algorithm=a))
+              for a in ("SOFTWARE", "HARDWARE")]
+    assert images[0][..., 3].max() > 0.2 and np.isfinite(images[0]).all()
+    # Same polygons, but the hardware fans its six vertices from another corner than the software polygon:
+    # where the prisms' normals diverge, (u, v, w) is not affine across a polygon, so the two triangulations
+    # interpolate it differently inside — a difference of a few levels on average, none on parallel prisms.
+    diff = np.abs(images[0] - images[1])
+    print(f"software vs hardware on the sphere: mean {diff.mean() * 255:.2f}/255, max {diff.max() * 255:.1f}/255")
+    assert diff.mean() <= TOLERANCE
