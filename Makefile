@@ -75,7 +75,12 @@ demo: venv
 bench: venv
 	$(PY) -m precompute.bench heightfield
 	$(PY) -m precompute.bench geometry
+	$(PY) -m precompute.bench relax
 	$(PY) -m precompute.bench mesh
+	$(PY) -m precompute.bench shading --repeat 2
+	$(PY) -m precompute.bench volume
+	$(PY) -m precompute.bench slicing --repeat 2
+	$(PY) -m precompute.bench fitting --repeat 1
 
 docs: venv
 	NO_MKDOCS_2_WARNING=1 $(PY) -m mkdocs build --strict

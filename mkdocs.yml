@@ -52,11 +52,13 @@ nav:
       - From a preset to a garment: garment-guide.md
       - Fabric presets: presets.md
       - The Blender extension: extension.md
+      - Farm bakes (Dask): farm.md
   - Formats:
       - Bundle format: bundle-format.md
       - Tile files: tile-files.md
   - How it works:
       - Method: method.md
+      - Volumetric textures by slicing: slicing.md
       - Architecture: architecture.md
       - Reliability: reliability.md
       - Blender light units: blender-light-units.md

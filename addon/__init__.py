@@ -12,12 +12,14 @@ and the error re-raised, so a failed enable leaves nothing behind either.
 
 import bpy
 
-from .data import relocate, settings
-from .ops import add_tile, bake, bake_heightfield, jobs, load_bundle, materials
-from .ui import menus, panels
+from .data import knit_settings, relocate, settings, slicing_settings
+from .gpu import viewport
+from .ops import add_tile, bake, bake_heightfield, jobs, knit, load_bundle, materials, slicing
+from .ui import menus, panels, volume_panel
 
 #: Modules in registration order: settings before what reads them, menus after their operators.
-MODULES = (bake_heightfield, add_tile, settings, load_bundle, materials, bake, panels, menus)
+MODULES = (bake_heightfield, add_tile, settings, knit_settings, slicing_settings, load_bundle, materials, knit, bake,
+           slicing, panels, volume_panel, menus)
 
 # What register() did, undone by unregister() in reverse (makes both repeatable).
 _registered_classes: list[type] = []
@@ -40,6 +42,7 @@ def register() -> None:
                 _appended_menus.append((menu, draw))
         # Moved bundles are found (or reported) whenever a file is opened.
         bpy.app.handlers.load_post.append(relocate.on_load_post)
+        bpy.app.handlers.load_post.append(viewport.on_load_post)
     except BaseException:
         unregister()
         raise
@@ -48,6 +51,9 @@ def register() -> None:
 def unregister() -> None:
     """Cancel running jobs, remove the load handler and menu entries, unregister classes in reverse order."""
     jobs.cancel_all()
+    viewport.remove()
+    while viewport.on_load_post in bpy.app.handlers.load_post:
+        bpy.app.handlers.load_post.remove(viewport.on_load_post)
     while relocate.on_load_post in bpy.app.handlers.load_post:
         bpy.app.handlers.load_post.remove(relocate.on_load_post)
     while _appended_menus:

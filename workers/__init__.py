@@ -20,7 +20,9 @@ add-on is imported, nothing is registered and no UI is needed (background
 
 Rules: modules here import only ``bpy`` (and ``mathutils``), ``numpy``, the
 standard library and each other — never ``precompute`` or ``addon``: a job
-folder (:mod:`workers.jobfiles`) is the whole interface.
+folder (:mod:`workers.jobfiles`) is the whole interface. A benchmark worker
+that measures the add-on itself (``shading_bench``) enables the extension
+at run time as Blender would (:mod:`workers.extension`), never by import.
 
 Modules
 -------
@@ -33,4 +35,8 @@ preview
     The ``preview`` worker: a 3 × 3 patch of a tile seen from 45°, a PNG.
 btf_render
     The ``btf-render`` worker of the mesh benchmark: BTF images path traced.
+garment_scene
+    The draped-garment EEVEE scene of the shading benchmark and the seam tests.
+shading_bench
+    The ``shading_bench`` worker: cloth materials against a Principled BSDF in EEVEE.
 """

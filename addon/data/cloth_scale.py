@@ -1,11 +1,13 @@
 """Real scale of cloth materials: the tile's size on the garment, the object's UV scale, the tiling.
 
-A bundle's ``tile.extent`` is in the preset's units, which presets do not
-name: Loomlight reads them as millimetres (:data:`TILE_UNIT`; a 2/2 denim
-twill tile of extent 2 × 2 is a 2 mm tile, a jersey stitch tile 1.0 × 1.6
-is 1 mm × 1.6 mm). A bundle whose ``tile`` names ``units`` (one of
-:data:`UNITS`) is read in those. The material's **Tile Size** starts there
-and can be set to the measured fabric.
+A bundle's ``tile.extent`` is in the preset's units. A preset in textile
+units (thread and yarn counts, ``docs/presets.md``; every shipped weave and
+knit) is in metres and its bundle says so (``tile.units = "m"``, one of
+:data:`UNITS`): a 3/1 denim tile of 26 ends × 18 picks per cm is
+1.54 mm × 2.22 mm. A bundle that names no units is read as millimetres
+(:data:`TILE_UNIT`; presets given in plain lengths, such as the thesis's
+tiles of extent 1 × 1). The material's **Tile Size** starts there and can
+be set to the measured fabric.
 
 The object's UV scale is the mean length in the world of one UV unit along
 U and along V (area-weighted over the mesh's triangles). With **Real
@@ -16,7 +18,7 @@ tile keeps its aspect on the garment, whatever the UV map's aspect.
 import bpy
 import numpy as np
 
-#: Metres per tile unit where the bundle does not name its units (presets model yarns in millimetres).
+#: Metres per tile unit where the bundle does not name its units (presets in plain lengths: millimetres).
 TILE_UNIT = 0.001
 #: Units a bundle's ``tile.units`` may name, in metres.
 UNITS = {"m": 1.0, "cm": 0.01, "mm": 0.001, "um": 1e-6}

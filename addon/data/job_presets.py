@@ -195,7 +195,9 @@ def tile_object_preset(settings, workdir: Path, obj=None) -> Path:
     (:func:`mesh_tile_from_object`); its material slots become
     ``[[materials]]`` (:func:`micro_brdf_of`: the current colours, the
     preset's lobes); the panel's counts of :data:`TILE_OBJECT_COUNTS` go
-    to ``[bake]`` (a tile object has no preset settings of its own).
+    to ``[bake]`` (a tile object has no preset settings of its own). A tile
+    made from a preset in textile units keeps its ``[tile] units = "m"``,
+    so the bundle is tiled at its real size.
     """
     picked = obj if obj is not None else settings.tile_object
     obj = tile_mesh_object(picked)
@@ -211,11 +213,12 @@ def tile_object_preset(settings, workdir: Path, obj=None) -> Path:
             (mat.name if mat is not None else f"material {k}")
         materials.append(micro_brdf_of(mat, str(label)))
     tilefiles.write_ply(workdir / "tile.ply", mesh)
+    tile = {"file": "tile.ply", **_tile_units(picked, obj)}
     data = {
         "schema": 1,
         "name": bundle_name(picked.name),
         "description": f"tile object {picked.name!r}",
-        "tile": {"file": "tile.ply"},
+        "tile": tile,
         "materials": materials,
         "bake": panel_bake_counts(settings, TILE_OBJECT_COUNTS),
     }
@@ -223,6 +226,18 @@ def tile_object_preset(settings, workdir: Path, obj=None) -> Path:
     out.write_text(toml_document(data), encoding="utf-8")
     presets.load(out)  # every problem reported before anything starts
     return out
+
+
+def _tile_units(*objects) -> dict:
+    """``{"units": "m"}`` when a tile object was made from a preset in textile units (its ``loomlight_params``)."""
+    for ob in objects:
+        try:
+            units = json.loads(ob.get("loomlight_params", "{}")).get("units")
+        except (TypeError, ValueError, AttributeError):
+            units = None
+        if units == "m":
+            return {"units": units}
+    return {}
 
 
 def bundle_name(name: str) -> str:

@@ -70,6 +70,8 @@ MATERIAL_KINDS = (
     ('HEIGHTFIELD', "Heightfield Cloth", "Bump map with ellipse shadows and indirect light (chapter 6)"),
     ('BRDF', "BRDF Level", "The tile's BRDF table: for distant objects (6.1, 6.5)"),
     ('BTF', "BTF Cloth", "The tile's BTF (7.4.2)"),
+    ('SVBRDF', "SVBRDF Cloth", "The tile's fitted SVBRDF with its mip levels (chapter 8)"),
+    ('VOLUME', "Knit Volume", "A knit volume on layered shells (chapter 9)"),
 )
 
 

@@ -33,11 +33,11 @@ from dataclasses import dataclass, replace
 import bpy
 
 from ...precompute.core.errors import LoomlightError
-from ...precompute.shading import BTFCloth, HeightfieldCloth
+from ...precompute.shading import HeightfieldCloth
 from ..data import cloth_scale
-from ..data.bundle_images import FILE_KEY, btf_image, heightfield_images
+from ..data.bundle_images import FILE_KEY, btf_image, btf_layout, heightfield_images
 from ..data.bundles import absolute, stored
-from . import brdf_level, btf_cloth, heightfield_cloth
+from . import brdf_level, btf_cloth, heightfield_cloth, knit_volume, svbrdf_cloth
 from .groups import BUILDER_KEY
 from .light_drivers import default_key_light, drive_ambient, drive_key_light
 from .lights import has_light_nodes
@@ -45,7 +45,7 @@ from .lights import has_light_nodes
 MATERIAL_PREFIX = "Loomlight"
 #: Label of the Map Range node of the distance blend (:func:`.brdf_level.distance_blend`).
 LEVEL_LABEL = "Level of Detail"
-_GROUP_NAMES = (heightfield_cloth.group_name, btf_cloth.group_name, brdf_level.group_name)
+_GROUP_NAMES = (heightfield_cloth.group_name, btf_cloth.group_name, brdf_level.group_name, svbrdf_cloth.group_name)
 
 
 @dataclass(frozen=True)
@@ -86,7 +86,7 @@ def bundle_key(path) -> str:
 
 def material_name(bundle_name: str, kind: str = 'HEIGHTFIELD') -> str:
     """``"Loomlight <bundle>"`` plus `` (BRDF level)`` or `` (BTF)`` by ``kind``."""
-    suffix = {"HEIGHTFIELD": "", "BRDF": " (BRDF level)", "BTF": " (BTF)"}[kind]
+    suffix = {"HEIGHTFIELD": "", "BRDF": " (BRDF level)", "BTF": " (BTF)", "SVBRDF": " (SVBRDF)"}[kind]
     return f"{MATERIAL_PREFIX} {bundle_name}{suffix}"
 
 
@@ -102,7 +102,7 @@ def bundle_label(b) -> str:
     for tree in bpy.data.node_groups:
         if tree.name in groups and tree.get(BUILDER_KEY) and tree.get("loomlight_bundle", path) != path:
             return f"{b.name} {bundle_key(path)}"
-    bases = {material_name(b.name, k) for k in ('HEIGHTFIELD', 'BRDF', 'BTF')}
+    bases = {material_name(b.name, k) for k in ('HEIGHTFIELD', 'BRDF', 'BTF', 'SVBRDF')}
     for mat in loomlight_materials():
         if re.sub(r"\.\d{3}$", "", mat.name) in bases:
             if _bundle_of(mat) != b.path:
@@ -274,13 +274,18 @@ def _material(mat, name, kind, builder, b, key_light, fill, tiling, uv_scale):
 
 
 def material_kind(b, kind='AUTO') -> str:
-    """The material a bundle gets: 'AUTO' is BTF where the bundle has a btf product, else heightfield."""
+    """The material a bundle gets: 'AUTO' is SVBRDF where the bundle has an svbrdf product, else BTF where it
+    has a btf product, else heightfield (a knit-volume bundle: its volume)."""
     if kind != 'AUTO':
         return kind
+    if "volume" in b.products and "normals" not in b.products and "btf" not in b.products:
+        return 'VOLUME'  # a knit-volume bundle (chapter 9)
+    if "svbrdf" in b.products:
+        return 'SVBRDF'  # the fitted SVBRDF (chapter 8): compact, mip-mapped per pixel
     return 'BTF' if "btf" in b.products else 'HEIGHTFIELD'
 
 
-def build_btf_material(b, scene, *, name=None, interpolation='Linear', key_light=None, tiling=None, grid=None,
+def build_btf_material(b, scene, *, name=None, interpolation='Mipmap', key_light=None, tiling=None, grid=None,
                        use_lod=None, uv_scale=None, fresh=False):
     """Build (or rebuild) the BTF-cloth material of bundle ``b``; returns the material.
 
@@ -294,13 +299,13 @@ def build_btf_material(b, scene, *, name=None, interpolation='Linear', key_light
     label = bundle_label(b)
     mat = _existing(name or material_name(label, 'BTF'), fresh)
     opts = _settings(scene, mat, tiling, use_lod)
-    model = BTFCloth.from_bundle(b, grid)  # checks everything before data-blocks change
-    far_model = brdf_level.level_model(b, (model.grid_lights, model.grid_views)) if opts.use_lod else None
+    layout = btf_layout(b, grid)  # the prepared atlas (or resampled once): checked before data-blocks change
+    far_model = brdf_level.level_model(b, (layout.grid_lights, layout.grid_views)) if opts.use_lod else None
     key_light = key_light if key_light is not None else default_key_light(scene)
-    image, model = btf_image(b, model=model)
+    image, layout = btf_image(b, layout=layout)
     try:
         with _keeping_settings(b):
-            group = btf_cloth.build(b, image, model, name=btf_cloth.group_name(label), interpolation=interpolation)
+            group = btf_cloth.build(b, image, layout, name=btf_cloth.group_name(label), interpolation=interpolation)
             far_group = (brdf_level.build(b, name=brdf_level.group_name(label), model=far_model)
                          if far_model is not None else None)
     except BaseException:
@@ -310,10 +315,33 @@ def build_btf_material(b, scene, *, name=None, interpolation='Linear', key_light
 
     def fill(m):
         _fill(m, group, far_group, scene, key_light, opts)
-        btf_cloth.configure_material(m)
+        btf_cloth.configure_material(m, scene)
 
     return _material(mat, name or material_name(label, 'BTF'), 'BTF', btf_cloth.BUILDER, b, key_light, fill,
                      tiling, uv_scale)
+
+
+def build_svbrdf_material(b, scene, *, name=None, key_light=None, tiling=None, grid=None, uv_scale=None,
+                          fresh=False):
+    """Build (or rebuild) the SVBRDF-cloth material of bundle ``b`` (:mod:`.svbrdf_cloth`); returns the material.
+
+    Its fitted mip levels are its level of detail (no distance blend); rendered like the BTF cloth
+    (``btf_cloth.configure_material``: render method, transparent shadows, footprint drivers). The
+    parameters are those of :func:`build_btf_material`.
+    """
+    label = bundle_label(b)
+    mat = _existing(name or material_name(label, 'SVBRDF'), fresh)
+    opts = replace(_settings(scene, mat, tiling), use_lod=False)
+    key_light = key_light if key_light is not None else default_key_light(scene)
+    with _keeping_settings(b):
+        group = svbrdf_cloth.build_for_bundle(b, label, grid)  # checks the bundle before data-blocks change
+
+    def fill(m):
+        _fill(m, group, None, scene, key_light, opts)
+        btf_cloth.configure_material(m, scene)
+
+    return _material(mat, name or material_name(label, 'SVBRDF'), 'SVBRDF', svbrdf_cloth.BUILDER, b, key_light,
+                     fill, tiling, uv_scale)
 
 
 def build_brdf_material(b, scene, *, name=None, key_light=None, uv_scale=None, fresh=False):
@@ -415,7 +443,8 @@ def material_for(b, kind: str, scene, obj):
     candidates = [own] if own is not None and (own.users <= 1 or not own.loomlight.use_real_scale or fits(own)) else []
     candidates += [m for m in loomlight_materials(b.path) if fits(m)]
     mat = next((m for m in candidates if m.loomlight.kind == kind and _bundle_of(m) == b.path), None)
-    build = {'HEIGHTFIELD': build_heightfield_material, 'BTF': build_btf_material, 'BRDF': build_brdf_material}[kind]
+    build = {'HEIGHTFIELD': build_heightfield_material, 'BTF': build_btf_material, 'BRDF': build_brdf_material,
+             'VOLUME': knit_volume.build_volume_material, 'SVBRDF': build_svbrdf_material}[kind]
     if mat is not None:
         return build(b, scene, name=mat.name, uv_scale=target), scale
     return build(b, scene, uv_scale=target, fresh=True), scale
@@ -444,6 +473,10 @@ def refresh_materials(b, scene) -> int:
             build_brdf_material(b, scene, name=mat.name)
         elif mat.loomlight.kind == 'BTF':
             build_btf_material(b, scene, name=mat.name)
+        elif mat.loomlight.kind == 'SVBRDF':
+            build_svbrdf_material(b, scene, name=mat.name)
+        elif mat.loomlight.kind == 'VOLUME':
+            knit_volume.build_volume_material(b, scene, name=mat.name)
         else:
             continue
         count += 1

@@ -105,6 +105,8 @@ class AddTileMixin:
             name = self.preset if preset is not None else builder.kind
             built = builder.build(self, name)
             params = {"kind": builder.kind, "preset": self.preset if preset is not None else None, **built["params"]}
+            if preset is not None and getattr(preset, "units", None):  # a preset in textile units: metres
+                params["units"] = preset.units
             link_tile(
                 context, name=name, kind=builder.kind, mesh_tile=built["mesh_tile"], period=built["period"],
                 params=params, materials=tile_materials(name, built["names"], preset, built["count"]),

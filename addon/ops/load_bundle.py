@@ -49,6 +49,10 @@ class LOOMLIGHT_OT_load_bundle(bpy.types.Operator):
             # Every map its material samples, read in full: a broken bundle is never stored in the scene.
             if material_kind(b) == 'BTF':
                 b.btf  # noqa: B018 - reads and checks the BTF
+            elif material_kind(b) == 'SVBRDF':
+                b.product("svbrdf")  # reads and checks the fitted SVBRDF
+            elif material_kind(b) == 'VOLUME':
+                b.volume  # noqa: B018 - reads and checks the knit volume
             else:
                 check_heightfield_bundle(b)
             moved = relocate_to(b)  # a moved bundle loaded from its new place: repair in place

@@ -14,6 +14,8 @@ import bpy
 from ...precompute.core.errors import LoomlightError
 from ..data import bundle_images
 from ..data.bundles import open_bundle
+from ..nodes.knit_shells import remove_modifier
+from ..nodes.knit_volume import add_shells
 from ..nodes.materials import material_for, material_kind, purge_unused
 from .safety import guarded
 
@@ -31,10 +33,14 @@ class LOOMLIGHT_OT_apply_material(bpy.types.Operator):
 
     kind: bpy.props.EnumProperty(
         name="Level", default='AUTO',
-        items=(('AUTO', "Cloth", "BTF cloth for a bundle with a BTF (mesh tiles), else heightfield cloth"),
+        items=(('AUTO', "Cloth", "SVBRDF cloth for a bundle with a fitted SVBRDF, BTF cloth for one with a BTF "
+                                 "(mesh tiles), else heightfield cloth"),
                ('HEIGHTFIELD', "Heightfield Cloth", "Bump map with shadows and indirect light"),
                ('BTF', "BTF Cloth", "The tile's BTF with holes (thesis 7.4.2)"),
-               ('BRDF', "BRDF Level", "The tile's BRDF, for distant objects")),
+               ('SVBRDF', "SVBRDF Cloth", "The fitted SVBRDF: Lafortune lobes × view table, mip levels per pixel "
+                                          "(thesis 8)"),
+               ('BRDF', "BRDF Level", "The tile's BRDF, for distant objects"),
+               ('VOLUME', "Knit Volume", "The knit volume on layered shells (adds the Knit Shells modifier)")),
     )
     pack_images: bpy.props.BoolProperty(
         name="Pack Images", default=False,
@@ -64,6 +70,8 @@ class LOOMLIGHT_OT_apply_material(bpy.types.Operator):
                 obj.data.materials.append(mat)
             else:
                 slots[obj.active_material_index].material = mat
+            if mat.loomlight.kind == 'VOLUME':
+                add_shells(obj, mat, scene)  # the layers the material is drawn on (thesis 9.2.2)
         if self.pack_images:
             bundle_images.pack(b)
         purge_unused()  # a material an object no longer uses
@@ -101,6 +109,7 @@ class LOOMLIGHT_OT_remove_material(bpy.types.Operator):
                 if m is not None and m.loomlight.kind != 'NONE':
                     mats.pop(index=i)
                     removed += 1
+            removed += remove_modifier(obj)  # a knit volume's shells
         purge_unused()
         if not removed:
             self.report({'WARNING'}, "no Loomlight material on the selected objects")

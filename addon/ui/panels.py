@@ -15,6 +15,8 @@ from ..data.settings import BAKE_COUNTS
 from ..nodes.light_drivers import KEY_LIGHT_LIMITS, key_light_problem
 from ..nodes.lights import has_light_nodes
 from ..nodes.materials import level_node
+from .knit_panel import draw_knit
+from .svbrdf_panel import draw_svbrdf
 
 
 def light_mode_text(mat) -> str:
@@ -88,6 +90,7 @@ def draw_settings(layout, context) -> None:
     row.operator("loomlight.apply_material", icon='MATERIAL').kind = 'AUTO'  # BTF cloth where the bundle has a BTF
     row.operator("loomlight.apply_material", text="BRDF Level").kind = 'BRDF'
     box.operator("loomlight.remove_material", icon='X')
+    draw_knit(layout, context)
 
     mat = context.object.active_material if context.object is not None else None
     if mat is not None and getattr(mat, "loomlight", None) is not None and mat.loomlight.kind != 'NONE':
@@ -127,6 +130,8 @@ def draw_material(box, mat) -> None:
                 box.prop(node.inputs[name], "default_value", text=name)
     if ms.kind == 'BTF':
         box.label(text="BTF: Strength sets the holes' transparency (1 = as baked)", icon='MOD_CLOTH')
+    if ms.kind == 'SVBRDF':
+        draw_svbrdf(box, nodes)
     rng = level_node(mat)
     if rng is not None:
         row = box.row(align=True)

@@ -9,6 +9,7 @@
 - :mod:`.provenance`: what both bundle kinds record about how they were made,
   and the commit that ends every bake;
 - :mod:`.preset`: :func:`bake_preset`, either driver by the preset's kind.
+- :mod:`.volume`: :func:`bake_volume`, the knit volume of a knit preset alone (thesis 9).
 """
 
 from .heightfield import BRDF_MAX_RESOLUTION, run_job
@@ -18,10 +19,11 @@ from .memory import (check_memory, check_mesh_memory, check_tile_memory, estimat
                      memory_budget)
 from .mesh import run_mesh_job
 from .preset import bake_preset
+from .volume import bake_volume
 
 __all__ = [
     "BRDF_MAX_RESOLUTION", "MESH_DEFAULTS", "MESH_PRODUCTS", "PRODUCTS", "BakeJob", "MeshBakeJob",
-    "bake_preset", "check_memory", "check_mesh_memory", "check_tile_memory", "estimate_memory",
+    "bake_preset", "bake_volume", "check_memory", "check_mesh_memory", "check_tile_memory", "estimate_memory",
     "estimate_mesh_memory", "job_from_preset", "memory_budget", "mesh_job_from_preset", "preset_job",
     "run_job", "run_mesh_job",
 ]

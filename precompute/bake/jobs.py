@@ -17,6 +17,8 @@ import numpy as np
 from .. import presets
 from ..core.errors import InputError
 from ..core.limits import MAX_COORDINATE, MAX_RESOLUTION, MIN_EXTENT
+from ..surfaces.sampling import SAMPLING_RULES
+from ..volume.job import VolumeJob, volume_job
 
 #: Products a heightfield bake can make, in the order they are computed; the
 #: last, indirect light per direction region (:mod:`precompute.transport.scatter_regions`),
@@ -87,7 +89,12 @@ class MeshBakeJob:
     resolution : int
         Atlas texels per side.
     max_edge : float or None
-        Vertex table: split longer edges.
+        Vertex table: split longer edges (replaces the ``sampling`` rule).
+    sampling : {"auto", "mesh"}
+        How densely the surface is sampled (:func:`precompute.surfaces.sample_surface`):
+        ``"auto"`` (default) splits vertex-table edges whose normals turn
+        more than 30° and grows an atlas that holds too few samples;
+        ``"mesh"`` keeps the mesh's vertices and the requested atlas.
     sphere : bool
         BRDF/BTF directions over the whole sphere (a BSDF).
     rays : int
@@ -98,6 +105,15 @@ class MeshBakeJob:
         Also store the surface discretization, its visibility and the
         shadow fractions (``surface``, ``visibility``, ``shadow_fractions``;
         docs/bundle-format.md).
+    units : str or None
+        ``"m"`` when the mesh is in metres (a preset in textile units); the
+        bundle's ``tile.units``.
+    volume : VolumeJob or None
+        Also bake the knit volume (``[bake] volume = true``, thesis 9).
+    textile : dict or None
+        The textile figures of a weave or knit preset
+        (:meth:`~precompute.presets.Preset.textile_report`), the bundle's
+        ``statistics.textile``.
     """
 
     name: str
@@ -108,16 +124,23 @@ class MeshBakeJob:
     discretization: str = "vertices"
     resolution: int = 64
     max_edge: Optional[float] = None
+    sampling: str = "auto"
     sphere: bool = False
     rays: int = 64
     source: dict = field(default_factory=dict)
     surface_products: bool = True
+    units: Optional[str] = None
+    textile: Optional[dict] = None
+    volume: Optional[VolumeJob] = None
 
     def __post_init__(self):
         # Sizes that drive allocations, refused before the memory estimate (which divides by max_edge²).
         for what, value in (("resolution", self.resolution), ("rays", self.rays)):
             if not 1 <= int(value) <= MAX_RESOLUTION:
                 raise InputError(f"mesh bake {self.name!r}: {what} must be in 1..{MAX_RESOLUTION}, got {value}")
+        if self.sampling not in SAMPLING_RULES:
+            raise InputError(f"mesh bake {self.name!r}: surface sampling must be one of "
+                             f"{', '.join(SAMPLING_RULES)}, got {self.sampling!r}")
         if self.max_edge is not None and not MIN_EXTENT <= float(self.max_edge) <= MAX_COORDINATE:
             raise InputError(f"mesh bake {self.name!r}: max_edge must be in {MIN_EXTENT:g}..{MAX_COORDINATE:g} "
                              f"scene units, got {self.max_edge:g}")
@@ -179,8 +202,12 @@ def job_from_preset(preset, products: Sequence[str] = PRODUCTS) -> BakeJob:
 def mesh_job_from_preset(preset, products: Sequence[str] = MESH_PRODUCTS) -> MeshBakeJob:
     """A :class:`MeshBakeJob` from a weave, knit or tile preset (a file path or a loaded preset)."""
     p = load_preset(preset)
-    return MeshBakeJob(name=p.name, mesh=p.mesh(), materials=tuple(p.materials), settings=p.bake,
-                       products=tuple(products), source=preset_source(preset, p))
+    cloth = p.cloth() if p.kind in ("weave", "knit") else None
+    mesh = p.mesh(cloth)
+    textile = None if cloth is None else p.textile_report(cloth, mesh, resolution=64).to_dict()
+    return MeshBakeJob(name=p.name, mesh=mesh, materials=tuple(p.materials), settings=p.bake,
+                       products=tuple(products), source=preset_source(preset, p), units=p.units, textile=textile,
+                       volume=volume_job(p, cloth) if p.bake.volume else None)
 
 
 def preset_job(preset) -> Union[BakeJob, MeshBakeJob]:

@@ -5,9 +5,13 @@ from __future__ import annotations
 import os
 from typing import Optional, Sequence
 
+import numpy as np
+
 from ..core.errors import MemoryBudgetError
 from ..core.limits import memory_gib
 from ..core.vectors import face_areas
+from ..surfaces import prepare_mesh, sample_surface
+from ..surfaces.sampling import ATLAS_MIN_SAMPLES_PER_VERTEX
 from .jobs import BakeJob, MeshBakeJob, mesh_setting
 
 
@@ -138,11 +142,16 @@ def mesh_samples(job: MeshBakeJob) -> int:
     if int(job.settings.bounces) == 0 and not job.surface_products:
         return 0
     if job.discretization == "atlas":
-        return int(job.resolution) ** 2
+        # The auto rule may grow the atlas; the samples it must hold bound the growth (surfaces.sampling).
+        grown = ATLAS_MIN_SAMPLES_PER_VERTEX * int(job.mesh.n_vertices) if job.sampling == "auto" else 0
+        return int(max(int(job.resolution) ** 2, 8 * grown))
     n = int(job.mesh.n_vertices)
     if job.max_edge:
         area = float(face_areas(job.mesh.vertices, job.mesh.faces).sum())
         n = max(n, int(2 * area / (float(job.max_edge) ** 2 * 0.433)))
+    elif job.sampling == "auto":
+        # Cheap next to the bake (0.2 s on the shipped knits) and exact: the refined table's size.
+        n = int(np.prod(sample_surface(prepare_mesh(job.mesh)[0], "vertices", rule="auto")[0].shape))
     return n
 
 
@@ -160,4 +169,7 @@ def check_mesh_memory(job: MeshBakeJob, max_memory: Optional[float] = None) -> i
     if "btf" in job.products:
         what += (f", BTF {mesh_setting(s, 'btf_views')}×{mesh_setting(s, 'btf_lights')} at "
                  f"{mesh_setting(s, 'btf_resolution')}²")
+    if job.volume is not None:  # built after the BTF: the larger of the two peaks
+        est = max(est, job.volume.memory())
+        what += ", knit volume"
     return _within_budget(est, max_memory, what + ")")

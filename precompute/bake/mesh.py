@@ -26,16 +26,18 @@ from ..core.progress import Progress, report
 from ..measure import btf as btfmod
 from ..measure import meshgonio
 from ..measure.gonio import BRDFTable
-from ..surfaces import prepare_mesh
+from ..shading.btf_cloth import BTFCloth
+from ..surfaces import SurfaceSampling, prepare_mesh, sample_surface
 from ..visibility import mesh as meshvis
 from ..visibility.shadows.fractions import ShadowFractions
 from .jobs import MESH_DEFAULTS, MESH_PRODUCTS, MeshBakeJob, mesh_setting
 from .memory import check_mesh_memory
 from .provenance import commit, directions_entry, material_dict, provenance, settings_dict
 from .stages import StageClock, check_threads, direction_set, stages
+from .svbrdf import check_svbrdf_memory, fit_statistics, svbrdf_stage
 
 #: Progress shares of the stages (rough cost), in the order they run.
-PLAN = (("setup", 0.25), ("brdf", 0.3), ("btf", 0.4), ("write", 0.05))
+PLAN = (("setup", 0.25), ("brdf", 0.3), ("btf", 0.4), ("svbrdf", 0.4), ("volume", 0.1), ("write", 0.05))
 
 #: Discretizations of the surface samples a mesh bake can use.
 DISCRETIZATIONS = ("atlas", "vertices")
@@ -59,6 +61,9 @@ class Products:
     surface_products: Optional[SurfaceProducts] = None
     brdf: Optional[BRDFTable] = None
     btf: Optional[btfmod.BTF] = None
+    volume: Optional[object] = None
+    svbrdf: Optional[object] = None
+    sampling: Optional[SurfaceSampling] = None
 
 
 # ------------------------------------------------------------------ stages
@@ -75,9 +80,20 @@ def check_mesh_job(job: MeshBakeJob, threads: Optional[int]) -> None:
         raise InputError(f"mesh {job.mesh.name!r} has no period; a BRDF or BTF needs a periodic tile")
 
 
+def sample_job_surface(job: MeshBakeJob, mesh) -> tuple:
+    """(Surface, SurfaceSampling): the surface samples of the prepared ``mesh`` by the job's discretization and rule.
+
+    The default rule refines a vertex table where the normals turn quickly
+    and grows an atlas that holds too few samples
+    (:func:`precompute.surfaces.sample_surface`, docs/method.md "Surface sampling of mesh tiles").
+    """
+    return sample_surface(mesh, job.discretization, rule=job.sampling, resolution=int(job.resolution),
+                          max_edge=job.max_edge)
+
+
 def build_surface(job: MeshBakeJob, mesh):
     """The surface samples of the prepared ``mesh`` in the job's discretization (atlas or vertex table)."""
-    return meshgonio.build_surface(mesh, job.discretization, resolution=int(job.resolution), max_edge=job.max_edge)
+    return sample_job_surface(job, mesh)[0]
 
 
 def surface_products(surface, gonio: meshgonio.MeshGonio, dset, n_regions: int, *,
@@ -102,10 +118,13 @@ def run_mesh_job(job: MeshBakeJob, out, *, force: bool = False, progress: Progre
     """
     out = check_output(out, force)
     check_mesh_job(job, threads)
-    s, wanted = job.settings, set(job.products)
+    s, wanted = job.settings, set(job.products) | ({"volume"} if job.volume is not None else set())
+    wanted |= {"svbrdf"} if getattr(s, "svbrdf", False) else set()
     mesh, warnings = prepare_mesh(job.mesh)
     microbrdf.from_materials(np.asarray(mesh.face_material), job.materials)  # checks every material
     est = check_mesh_memory(job, max_memory)
+    if "svbrdf" in wanted:  # the fitting defaults: 32² points, 32 views × 32 lights, 2×2 rays per point
+        est = max(est, check_svbrdf_memory(32, 32, 32, 2, max_memory))
     clock = StageClock()
     stats: dict = {"warnings": list(warnings)}
     with clock("directions"):
@@ -115,14 +134,12 @@ def run_mesh_job(job: MeshBakeJob, out, *, force: bool = False, progress: Progre
 
     bounces, seed = int(s.bounces), int(getattr(s, "seed", 0))
     with clock("setup"):
-        surface = build_surface(job, mesh) if bounces > 0 else None
+        surface, sampling = sample_job_surface(job, mesh) if bounces > 0 or job.surface_products else (None, None)
         g = meshgonio.MeshGonio(mesh, list(job.materials), surface=surface, bounces=bounces, directions=dset,
                                 threads=threads, progress=stage("setup"))
     made = Products(g, surface)
     if job.surface_products:
         with clock("shadow_fractions"):
-            if made.surface is None:
-                made.surface = build_surface(job, mesh)
             made.surface_products = surface_products(made.surface, g, dset, mesh_setting(s, "shadow_regions"),
                                                      threads=threads)
         svis = made.surface_products.visibility
@@ -130,6 +147,9 @@ def run_mesh_job(job: MeshBakeJob, out, *, force: bool = False, progress: Progre
         stats["capped_rays"] = int(svis.capped)
     if made.surface is not None:
         stats["surface_samples"] = int(np.count_nonzero(made.surface.valid))
+        made.sampling = sampling
+        if sampling.note:
+            stats["warnings"].append(f"surface sampling: {sampling.note}")
     if "brdf" in wanted:
         with clock("brdf"):
             made.brdf = meshgonio.mesh_brdf(mesh, None, int(s.brdf_lights), int(s.brdf_views), sphere=job.sphere,
@@ -139,6 +159,13 @@ def run_mesh_job(job: MeshBakeJob, out, *, force: bool = False, progress: Progre
             made.btf = btfmod.simulate_btf(mesh, None, mesh_setting(s, "btf_views"), mesh_setting(s, "btf_lights"),
                                            res=mesh_setting(s, "btf_resolution"), sphere=job.sphere, seed=seed,
                                            gonio=g, progress=stage("btf"))
+    if "svbrdf" in wanted:
+        with clock("svbrdf"):
+            made.svbrdf = svbrdf_stage(mesh, g, seed=seed, progress=stage("svbrdf"))
+        stats.update(fit_statistics(made.svbrdf))
+    if job.volume is not None:
+        with clock("volume"):
+            made.volume = job.volume.run(progress=stage("volume"))
     return write_mesh_bundle(out, job, mesh, dset, made, stats, clock, est, force=force, progress=progress)
 
 
@@ -159,16 +186,20 @@ def write_mesh_bundle(out: Path, job: MeshBakeJob, mesh, dset, made: Products, s
             "tile": {"resolution": shape, "extent": [float(x) for x in mesh.period], "periodic": True,
                      "discretization": job.discretization if surface is not None else None,
                      "vertices": int(mesh.n_vertices), "faces": int(mesh.n_faces),
-                     "z_range": [float(g.z_lo), float(g.z_hi)]},
+                     "z_range": [float(g.z_lo), float(g.z_hi)],
+                     **({"units": job.units} if job.units else {})},
             "directions": directions_entry(dset),
             "products": products,
             "parameters": {**settings_dict(s), "discretization": job.discretization,
                            "atlas_resolution": int(job.resolution), "max_edge": job.max_edge,
+                           "surface_sampling": job.sampling,
                            "sphere": bool(job.sphere), "rays": int(job.rays),
                            **{k: mesh_setting(s, k) for k in MESH_DEFAULTS}},
-            "statistics": stats,
+            "statistics": {**stats, **({"textile": job.textile} if job.textile else {})},
             "provenance": provenance(getattr(s, "seed", 0), memory_estimate, clock.timings, job.source),
         }
+        if made.sampling is not None:  # what the surface sampling rule chose (docs/bundle-format.md)
+            manifest["provenance"]["surface_sampling"] = made.sampling.to_dict()
         return commit(w, manifest, progress)
 
 
@@ -185,9 +216,15 @@ def write_mesh_products(w: BundleWriter, job: MeshBakeJob, mesh, made: Products)
             resolution=list(surface.shape) if surface is not None else None)
     if made.btf is not None:
         products["btf"] = w.product("btf", made.btf)
+        # What the BTF material samples, prepared here so applying it only loads an image (docs/bundle-format.md).
+        products["btf_grid"] = w.product("btf_grid", BTFCloth.from_btf(made.btf))
     sp = made.surface_products
     if sp is not None:
         products["surface"] = w.product("surface", sp.surface)
         products["visibility"] = w.product("visibility", sp.visibility, surface=sp.surface)
         products["shadow_fractions"] = w.product("shadow_fractions", sp.fractions, surface=sp.surface)
+    if made.volume is not None:
+        products["volume"] = w.product("volume", made.volume)
+    if made.svbrdf is not None:
+        products["svbrdf"] = w.product("svbrdf", made.svbrdf)
     return products

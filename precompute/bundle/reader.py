@@ -23,7 +23,7 @@ from .schema import (FILE_KEYS, MANIFEST_KEYS, MESH_TILE_KEYS, TILE_KEYS, Key, c
                      channel_count, check_name, problem, shown)
 
 #: Manifest keys of a product entry that ``summary`` replaces by their length.
-_COUNTED = ("lights", "views", "maps", "centres")
+_COUNTED = ("lights", "views", "maps", "centres", "directions")
 
 
 class Bundle:
@@ -312,6 +312,16 @@ class Bundle:
         return self.product("btf")
 
     @property
+    def svbrdf(self):
+        """:class:`~precompute.fitting.model.SVBRDF` (thesis 8): ``levels[k]`` with ``rho`` (R_k,R_k,3), ``lobes`` (n,R_k,R_k,3,4), ``frames`` (R_k,R_k,3,3), ``table`` (R_k,R_k,V,4), ``views`` (V,3)."""
+        return self.product("svbrdf")
+
+    @property
+    def volume(self):
+        """:class:`~precompute.volume.model.Volume` (thesis 9): ``levels[k]`` with ``direction`` (Z,Y,X,3), ``opacity``, ``material``, ``shadow`` (Z,Y,X,S); ``bounds`` (2,3)."""
+        return self.product("volume")
+
+    @property
     def illumination(self) -> list:
         """Baked radiance maps: a list of dicts with ``light``, ``view``, ``direct`` (H,W,3), ``total`` (H,W,3)."""
         return self.product("illumination")
@@ -358,6 +368,8 @@ class Bundle:
                 out["products"][name]["views"] = len(p["views"])
             if "maps" in p:
                 out["products"][name]["maps"] = len(p["maps"])
+            if isinstance(p.get("directions"), list):
+                out["products"][name]["directions"] = len(p["directions"])
         out["bytes"] = sum(f.stat().st_size for f in self.path.iterdir() if f.is_file())
         return out
 

@@ -326,6 +326,8 @@ MESH_TILE_KEYS = {
     "vertices": Key("int", "vertex count", minimum=0),
     "faces": Key("int", "triangle count", minimum=0),
     "z_range": Key("numbers", "lowest and highest point", length=2),
+    "units": Key("str", "`m` when the extent is metres (a preset in textile units); absent: unnamed tile units",
+                 required=False, choices=("m",)),
 }
 
 DIRECTION_KEYS = {

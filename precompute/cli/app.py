@@ -14,15 +14,17 @@ import sys
 from .. import __version__
 from ..core.errors import CancelledError, LoomlightError
 from ..core.signals import cancel_by_exception
-from . import bake, brdf, btf, contact_sheet, inspect, model, preview, visibility
+from . import batch as batch_command
+from . import bake, brdf, btf, contact_sheet, inspect, model, preview, svbrdf, visibility, volume
 from .options import EXIT_CANCELLED, EXIT_USER_ERROR, OneLineParser
 
 __all__ = ["build_parser", "main", "COMMANDS"]
 
 #: Command name → its module (``add_parser``, ``run``), in ``--help`` order.
 COMMANDS = {
-    "bake": bake, "visibility": visibility, "brdf": brdf, "btf": btf, "inspect": inspect,
-    "contact-sheet": contact_sheet, "model": model, "preview": preview,
+    "bake": bake, "visibility": visibility, "brdf": brdf, "btf": btf, "svbrdf": svbrdf, "inspect": inspect,
+    "contact-sheet": contact_sheet, "model": model, "preview": preview, "volume": volume,
+    "batch": batch_command,
 }
 
 

@@ -1,5 +1,9 @@
 """``inspect NAME.loom [--json] [--deep]``: describe a bundle (checked against its manifest first).
 
+A mesh bundle of a weave or knit also shows its textile figures
+(``statistics.textile``: cover factor, crimp, yarn aspect, loop length,
+tightness factor, areal density) and the tile's units.
+
 Opening the bundle checks ``bundle.json`` against the documented schema and
 every file's header; ``--deep`` also reads every pixel (see
 :mod:`precompute.bundle.deep_check`) and exits 2 on any problem, one
@@ -16,6 +20,7 @@ import sys
 from .. import bundle
 from ..bundle.deep_check import deep_check
 from ..core import atomic
+from ..geometry.textile import TextileReport
 from .options import EXIT_USER_ERROR
 from .reports import short, tile_words
 
@@ -42,6 +47,9 @@ def run(args) -> int:
     b = bundle.open(args.bundle)
     b.verify()
     s = b.summary()
+    textile = b.manifest.get("statistics", {}).get("textile")
+    if textile is not None:  # the figures of a weave or knit (``statistics.textile``), in the JSON too
+        s["textile"] = textile
     report = deep_check(b) if args.deep else None
     if report is not None:
         s["deep"] = {"files": report.files, "pixels": report.pixels, "problems": report.problems}
@@ -60,12 +68,18 @@ def _print_text(b, s: dict) -> None:
     """The text form of the summary ``s`` of bundle ``b``."""
     print(f"{s['name']} ({s['kind']}, schema {s['schema']}) at {s['path']}")
     t = s["tile"]
-    print(f"  tile: {tile_words(s)}, extent {t['extent']}, "
+    units = b.tile.get("units")
+    # A bundle of `python -m precompute volume` holds the knit volume alone: no surface, no direction set.
+    volume_only = s["kind"] == "mesh" and not b.tile.get("faces") and "volume" in s["products"]
+    words = "knit volume only (no surface samples)" if volume_only else tile_words(s)
+    print(f"  tile: {words}, extent {t['extent']}{' ' + units if units else ''}, "
           f"{'periodic' if t['periodic'] else 'not periodic'}")
     d = s["directions"]
-    print(f"  directions: {d.get('count')} over the {d.get('domain')} ({d.get('method')})")
-    if s["kind"] == "mesh":
+    if d.get("count") is not None:
+        print(f"  directions: {d.get('count')} over the {d.get('domain')} ({d.get('method')})")
+    if s["kind"] == "mesh" and not volume_only:
         _print_mesh_lines(b)
+        _print_textile_lines(b)
     for name, p in s["products"].items():
         extra = ", ".join(f"{k}={short(v)}" for k, v in p.items() if k not in _FILE_KEYS)
         print(f"  {name}" + (f": {extra}" if extra else ""))
@@ -103,3 +117,17 @@ def _print_mesh_lines(b) -> None:
         print(f"  visibility: {len(b.directions)} directions per sample, mean blocked fraction "
               f"{_number(st.get('blocked_fraction_mean')):.3f}, {v.get('capped', 0)} rays capped "
               f"at {v.get('max_reentries')} re-entries")
+
+
+def _print_textile_lines(b) -> None:
+    """The textile figures the bake recorded (``statistics.textile``), one per line."""
+    t = b.manifest.get("statistics", {}).get("textile")
+    if not isinstance(t, dict):
+        return
+    try:
+        report = TextileReport(**t)
+    except TypeError:  # written by another version: show what is there
+        print("  textile: " + ", ".join(f"{k}={short(v)}" for k, v in t.items()))
+        return
+    for line in report.lines():
+        print(f"  textile: {line}")

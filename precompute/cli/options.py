@@ -147,7 +147,10 @@ def add_mesh(p: argparse.ArgumentParser, directions: bool) -> None:
                    help="surface samples of the indirect light: vertex table (default) or UV atlas")
     p.add_argument("--resolution", type=int, default=64, help="atlas texels per side (default 64)")
     p.add_argument("--max-edge", type=float, metavar="L",
-                   help="vertex table: split mesh edges longer than L first")
+                   help="vertex table: split mesh edges longer than L first (replaces --sampling)")
+    p.add_argument("--sampling", choices=("auto", "mesh"), default="auto",
+                   help="surface samples: auto (default) splits edges whose normals turn > 30° and grows an atlas "
+                        "that holds too few samples; mesh keeps the mesh's vertices and the asked atlas")
     p.add_argument("--rays", type=int, default=64,
                    help="brdf: rays per side of the grid over one period per view (default 64)")
     p.add_argument("--sphere", action="store_true",

@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+from dataclasses import fields
 from pathlib import Path
 
 from .. import bundle
+from ..surfaces import SurfaceSampling
 
-__all__ = ["summary_line", "tile_words", "short", "print_summary", "print_mesh_summary"]
+__all__ = ["summary_line", "tile_words", "sampling_words", "short", "print_summary", "print_mesh_summary"]
 
 
 def summary_line(b) -> str:
@@ -30,11 +32,32 @@ def tile_words(s: dict) -> str:
     """
     t = s["tile"]
     rows, cols = t["resolution"][0], t["resolution"][-1]
+    sampling = sampling_words(s)
+    if s.get("kind") == "mesh" and sampling:
+        return f"{t.get('faces', '?')} triangles, {sampling}"
     if s.get("kind") == "mesh" and t.get("discretization") == "vertices":
         return f"{t.get('faces', '?')} triangles, vertex table of {rows * cols} entries"
     if s.get("kind") == "mesh":
         return f"{t.get('faces', '?')} triangles, {rows}×{cols} atlas texels"
     return f"{rows}×{cols} texels"
+
+
+def sampling_words(s: dict) -> str:
+    """The surface sampling a mesh bake used (``provenance.surface_sampling``) as one phrase, or ``""``.
+
+    Parameters
+    ----------
+    s : dict
+        A bundle's :meth:`summary` (or its manifest).
+    """
+    rec = (s.get("provenance") or {}).get("surface_sampling")
+    if not isinstance(rec, dict):
+        return ""
+    names = {f.name for f in fields(SurfaceSampling)}
+    try:
+        return SurfaceSampling(**{k: v for k, v in rec.items() if k in names}).describe()
+    except (TypeError, ValueError):  # a hand-edited entry: say nothing rather than fail the summary
+        return ""
 
 
 def short(v):
@@ -66,7 +89,11 @@ def print_mesh_summary(path: Path, quiet: bool) -> None:
     """The summary of a baked mesh bundle (BRDF/BSDF, BTF); without ``quiet`` also the timings."""
     b = bundle.open(path)
     t = b.tile
-    parts = [f"wrote {path}", f"mesh of {t['faces']} triangles, period {t['extent'][0]:g}×{t['extent'][1]:g}"]
+    parts = [f"wrote {path}", (f"mesh of {t['faces']} triangles, " if t["faces"] else "")
+             + f"period {t['extent'][0]:g}×{t['extent'][1]:g}"]
+    sampling = sampling_words(b.manifest)
+    if sampling:
+        parts.append(sampling)
     if "brdf" in b.products:
         p = b.products["brdf"]
         parts.append(f"{'BSDF' if p.get('sphere') else 'BRDF'} {len(p['lights'])}×{len(p['views'])}, "
@@ -75,6 +102,15 @@ def print_mesh_summary(path: Path, quiet: bool) -> None:
         p = b.products["btf"]
         parts.append(f"BTF {len(p['views'])} views × {len(p['lights'])} lights at {p['resolution']}², "
                      f"mean coverage {p['mean_alpha']:.3f}")
+    if "svbrdf" in b.products:
+        p = b.products["svbrdf"]
+        parts.append(f"SVBRDF {p['resolution']}² in {len(p['levels'])} levels, {p['lobes']} lobes, "
+                     f"{len(p['views'])} views × {len(p['lights'])} lights")
+    if "volume" in b.products:
+        p = b.products["volume"]
+        z, y, x = p["levels"][0]["shape"]
+        parts.append(f"knit volume {x}×{y}×{z} in {len(p['levels'])} levels, {len(p['directions'])} shadow "
+                     f"directions" + (", chart" if p.get("chart") else ""))
     parts.append(f"{b.summary()['bytes'] / 2**20:.1f} MiB")
     print("; ".join(parts))
     if not quiet:

@@ -84,7 +84,8 @@ def run_mesh_job(args, products, overrides) -> int:
     job = pipeline.MeshBakeJob(
         name=Path(args.out).stem, mesh=mesh, materials=[material] * max(1, mesh.material_count),
         settings=settings, products=tuple(products), discretization=args.discretization,
-        resolution=args.resolution, max_edge=args.max_edge, sphere=args.sphere, rays=args.rays,
+        resolution=args.resolution, max_edge=args.max_edge, sampling=args.sampling, sphere=args.sphere,
+        rays=args.rays,
         source={"mesh_file": str(Path(args.mesh).absolute())}, surface_products=bool(args.products),
     )
     path = pipeline.run_mesh_job(job, args.out, force=args.force, progress=progress(args),

@@ -21,7 +21,8 @@ from .errors import InputError
 __all__ = [
     "MAX_MATERIALS", "MAX_NESTING", "MAX_RESOLUTION", "MAX_DIRECTIONS", "MAX_BOUNCES", "MAX_EXPONENT",
     "MAX_MESH_VERTICES", "MAX_MESH_FACES", "MAX_POLYGON_VERTICES", "MAX_STRAND_POINTS", "MAX_COORDINATE",
-    "MIN_EXTENT", "MAX_PRESET_BYTES", "MAX_TILE_FILE_BYTES", "MAX_MEMORY_GIB",
+    "MIN_EXTENT", "MAX_PRESET_BYTES", "MAX_DRAFT_THREADS", "MAX_DRAFT_SHAFTS", "MAX_DRAFT_BYTES",
+    "MAX_TILE_FILE_BYTES", "MAX_MEMORY_GIB",
     "check_file_size", "nesting_depth", "check_nesting", "memory_gib",
 ]
 
@@ -52,6 +53,12 @@ MAX_COORDINATE = 1e6
 MIN_EXTENT = 1e-6
 #: Largest preset file, in bytes.
 MAX_PRESET_BYTES = 1 << 20
+#: Most warp threads and most picks of a WIF weaving draft (the tile is one repeat of them).
+MAX_DRAFT_THREADS = 1024
+#: Most shafts and most treadles of a WIF weaving draft.
+MAX_DRAFT_SHAFTS = 256
+#: Largest WIF weaving draft, in bytes.
+MAX_DRAFT_BYTES = 1 << 22
 #: Largest PLY, OBJ (with sidecar) or strands JSON file, in bytes.
 MAX_TILE_FILE_BYTES = 1 << 31
 #: Largest memory budget (``--max-memory``, ``$LOOMLIGHT_MAX_MEMORY``), in GiB.

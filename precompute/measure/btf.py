@@ -172,6 +172,15 @@ def average(btf: BTF) -> np.ndarray:
     return m.transpose(1, 0, 2).astype(np.float32)
 
 
+def direction_weights(btf: BTF, which: str, q) -> tuple:
+    """Stored ``"lights"`` or ``"views"`` around directions ``q`` (...,3): indices (...,3) int64, weights (...,3).
+
+    The barycentric weights :func:`sample` blends with (the nearest direction
+    where the set has too few directions to triangulate).
+    """
+    return _weights(btf, which, q)
+
+
 def _weights(btf: BTF, which: str, q: np.ndarray):
     """(...,3) indices and weights of the stored directions around each query."""
     dset = btf.direction_set(which)

@@ -310,6 +310,9 @@ class MeshGonio(TileRays):
         front = hits.hit.copy()
         front[front] = np.einsum("rc,rc->r", d[dj][front], self.face_normals[hits.face[front]]) < 0
         gi, dj = gi[front], dj[front]
+        if len(gi) == 0:  # every ray escaped or met a back face: the gathers are 0
+            return {"hits": hs, "filled": np.zeros(0, np.int64), "starts": np.zeros(0, np.int64),
+                    "cols": np.zeros(0, np.int64), "vals": np.zeros((0, 3), np.float32)}
         taps, tw = self.surface.locate(hits.face[front], hits.barycentric[front])
         taps = np.asarray(taps).reshape(len(gi), -1)
         unread = self.__dict__.get("_unread")
@@ -418,7 +421,8 @@ def _material_list(brdf) -> list:
     return seq
 
 
-def build_surface(mesh, discretization: str = "atlas", *, resolution: int = 64, max_edge=None):
+def build_surface(mesh, discretization: str = "atlas", *, resolution: int = 64, max_edge=None,
+                  sampling: str = "mesh"):
     """The surface discretization of a mesh for the transport (:mod:`precompute.surfaces`).
 
     Parameters
@@ -429,16 +433,22 @@ def build_surface(mesh, discretization: str = "atlas", *, resolution: int = 64, 
         Atlas texels per side.
     max_edge : float, optional
         Vertex table: split edges longer than this.
+    sampling : {"mesh", "auto"}
+        ``"auto"``: the mesh bake's rule (:func:`precompute.surfaces.sample_surface`:
+        vertex-table edges split where the normals turn quickly, an atlas
+        grown when it holds too few samples); ``"mesh"`` (here the default):
+        the mesh's vertices, the requested atlas.
 
     Returns
     -------
     Surface
     """
-    if discretization == "atlas":
+    if discretization not in ("atlas", "vertices", "vertex"):
+        raise InputError(f"unknown discretization {discretization!r}; use atlas or vertices")
+    if discretization == "atlas" and sampling == "mesh":
         return surfmod.atlas_surface(mesh, resolution=resolution)
-    if discretization in ("vertices", "vertex"):
-        return surfmod.vertex_surface(mesh, max_edge=max_edge)
-    raise InputError(f"unknown discretization {discretization!r}; use atlas or vertices")
+    m, _ = surfmod.prepare_mesh(mesh)
+    return surfmod.sample_surface(m, discretization, rule=sampling, resolution=resolution, max_edge=max_edge)[0]
 
 
 def check_directions(lights, views, sphere: bool):

@@ -120,6 +120,7 @@ def render(
     environment=None,
     points: Optional[np.ndarray] = None,
     seed: int = 0,
+    check_eye: bool = True,
     progress: Progress = None,
 ) -> ReferenceResult:
     """Path-trace the radiance the samples of ``scene`` send toward ``view``.
@@ -141,6 +142,11 @@ def render(
     points : (R,) int, optional
         Flat sample indices to render (default: the adapter's); others stay 0.
     seed : int
+    check_eye : bool
+        Require the view above the start samples' shading normal for the
+        Lambert part (as at a surface point); False shades every start point
+        toward the view, the convention of a hit the viewer sees
+        (:meth:`precompute.measure.meshgonio.MeshGonio.direct`).
     progress : callable, optional
 
     Returns
@@ -160,7 +166,7 @@ def render(
         lit = scene.trace(origin, np.broadcast_to(l, origin.shape)).escaped
         # Between surface points the outgoing direction is above the true
         # surface by construction (see microbrdf.evaluate).
-        f = microbrdf.evaluate(params, nrm, l[None], wo, check_outgoing=at_eye)
+        f = microbrdf.evaluate(params, nrm, l[None], wo, check_outgoing=at_eye and check_eye)
         return f * (np.clip(nrm @ l, 0, None) * lit)[:, None] * irr
 
     # All paths of all selected samples at once.
@@ -177,7 +183,7 @@ def render(
             break
         w = cosine_directions(nrm, rng)
         # Estimator f·cos/pdf with pdf = cos/π.
-        f = microbrdf.evaluate(params, nrm, w, wo, check_outgoing=(k == 1))
+        f = microbrdf.evaluate(params, nrm, w, wo, check_outgoing=(k == 1 and check_eye))
         throughput[alive] *= f * np.pi
         hits = scene.trace(origin, w)
         if env is not None:

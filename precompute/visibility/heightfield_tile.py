@@ -100,6 +100,7 @@ def heightfield(
     threads: Optional[int] = None,
     progress: Progress = None,
     scene: Optional[TileScene] = None,
+    block: Optional[slice] = None,
 ) -> HeightfieldVisibility:
     """Visibility textures S_i of a heightfield for a set of directions.
 
@@ -119,6 +120,11 @@ def heightfield(
         ``(fraction, message)``.
     scene : TileScene, optional
         A prebuilt :func:`heightfield_scene` to reuse.
+    block : slice, optional
+        Trace only ``directions[block]`` (with the re-entry cap of the whole
+        set, so each direction's textures are those of the whole set's trace):
+        what a farm bake splits a set into (:mod:`precompute.batch`). The
+        result then holds the block's directions and no direction set.
 
     Returns
     -------
@@ -130,6 +136,9 @@ def heightfield(
     normals = heightfield_normals(h, e, periodic)
     if scene is None:
         scene = heightfield_scene(h, e, periodic)
+    reentries = scene.default_reentries(d)  # of the whole set, also when tracing a block of it
+    if block is not None:
+        d, dset = d[block], None
     origins = ray_origins(h, e, normals).reshape(-1, 3)
     n = len(d)
     flat_normals = normals.reshape(-1, 3)
@@ -138,7 +147,7 @@ def heightfield(
     traced = np.stack([flat_normals @ d[k] > 0 for k in range(n)])
     own_uv = texel_uv(rows, cols).reshape(-1, 2).astype(np.float32)
     rays = trace_visibility(scene, origins, d, traced, record="uv", extent=e, wrap=periodic, blocked_uv=own_uv,
-                            max_reentries=scene.default_reentries(d), threads=threads, progress=progress)
+                            max_reentries=reentries, threads=threads, progress=progress)
     hit_uv, escaped, distance = rays.hit_uv, rays.escaped, rays.distance
     hit_uv = hit_uv.reshape(n, rows, cols, 2)
     escaped = escaped.reshape(n, rows, cols)

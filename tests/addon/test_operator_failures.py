@@ -380,10 +380,44 @@ def test_add_tile_refuses_bad_parameters(loaded_scene, tmp_path, results, operat
     assert what in fails(results, operator, preset="CUSTOM", **props)
 
 
+@pytest.mark.parametrize("source, content, what", [
+    ('NPY', None, "no volume file"),
+    ('NPY', "not a numpy file", "not a readable .npy"),
+    ('VDB', "not a vdb", "OpenVDB"),
+    ('BUNDLE', "bundle", "no 'volume' product"),
+])
+def test_volume_operators_refuse_bad_volumes(loaded_scene, tmp_path, results, source, content, what):
+    plane = bpy.context.active_object
+    s = plane.loomlight_volume
+    s.source = source
+    if content == "bundle":
+        s.filepath = str(loaded_scene)           # a good bundle, but of a heightfield: no knit volume
+    elif content is not None:
+        s.filepath = str(write(tmp_path / f"volume.{source.lower()}", content))
+    assert what in fails(results, "check_volume")
+    s.enabled = True
+    bpy.ops.object.camera_add(location=(0, 0, 3))
+    bpy.context.scene.camera = bpy.context.active_object
+    bpy.context.view_layer.objects.active = plane
+    assert what in fails(results, "render_slices", filepath=str(tmp_path / "out.exr"))
+    assert not list(tmp_path.glob("out*")) and not list(tmp_path.glob(".out*"))
+    s.enabled = False
+
+
+def test_render_slices_needs_a_volume_object(loaded_scene, tmp_path, results):
+    assert "Draw Volume" in fails(results, "render_slices", filepath=str(tmp_path / "out.exr"))
+
+
+def test_set_knit_chart_refuses_a_bundle_without_a_knit_volume(cloth_scene, results):
+    mat = bpy.context.active_object.active_material
+    mat.loomlight.kind = 'VOLUME'                 # claims to be a knit volume; its bundle has none
+    assert "volume" in fails(results, "set_knit_chart").lower()
+
+
 def test_every_operator_has_failure_cases(operator_classes):
     tried = {"loomlight.load_bundle", "loomlight.apply_material", "loomlight.remove_material", "loomlight.bake",
              "loomlight.rebake", "loomlight.bake_heightfield", "loomlight.add_heightfield", "loomlight.add_weave",
-             "loomlight.add_knit"}
+             "loomlight.add_knit", "loomlight.check_volume", "loomlight.render_slices", "loomlight.set_knit_chart"}
     assert set(operator_classes) <= tried, f"no failure cases for {sorted(set(operator_classes) - tried)}"
 
 

@@ -208,7 +208,8 @@ def test_saved_blend_does_not_hold_the_btf_pixels(btf_bundle, tmp_path):
     apply(bpy.data.objects[name], pack_images=True)
     assert all(img.packed_file is not None for img in bundle_images.bundle_images())
     bpy.ops.wm.save_as_mainfile(filepath=str(tmp_path / "packed.blend"))
-    assert (tmp_path / "packed.blend").stat().st_size - small > pixels / 4, "packing is there when asked for"
+    # The prepared BTF atlas is a zip-compressed half EXR: packed, it holds well over 1 byte per 8 float bytes.
+    assert (tmp_path / "packed.blend").stat().st_size - small > pixels / 8, "packing is there when asked for"
 
 
 def test_heightfield_images_stay_external(tiny_bundle, tmp_path):
@@ -293,6 +294,8 @@ def test_every_property_the_panel_draws_is_read_by_its_code(tiny_bundle):
         for data, name in drawn:
             if data == scene:
                 assert name in read, f"the panel draws Scene.loomlight.{name}, which no code reads"
+            elif data == bpy.context.scene.loomlight_knit:
+                assert name in read, f"the panel draws Scene.loomlight_knit.{name}, which no code reads"
             elif data == mat.loomlight:
                 assert name in {"use_real_scale", "tile_size", "uv_scale"}
             else:  # a node socket of the active material: drawn values must reach the shader

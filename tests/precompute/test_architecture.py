@@ -482,3 +482,40 @@ def test_no_module_uses_another_modules_private_names(tree):
     offenders = private_name_offenders(tree)
     assert not offenders, f"{len(offenders)} use(s) of another module's private names in {tree}/ " \
         "(make the name public with a docstring, or move the code where it belongs):\n" + "\n".join(offenders)
+
+
+# --- farm bakes: dask stays inside precompute/batch ---------------------------
+
+#: The only modules that may import dask (at any level): the batch package and its command.
+DASK_USERS = ("precompute.batch", "precompute.cli.batch")
+
+
+def _reachable(start: str, graph: dict) -> set:
+    """The project modules ``start`` loads, directly or through others."""
+    seen, todo = set(), [start]
+    while todo:
+        for nxt in graph.get(todo.pop(), ()):
+            if nxt not in seen:
+                seen.add(nxt)
+                todo.append(nxt)
+    return seen
+
+
+def test_only_the_batch_package_imports_dask():
+    offenders = [f"{_rel(m)}:{imp.line}: `{imp.statement}`" for m in MODULES for imp in imports_of(m)
+                 if imp.target.split(".")[0] in ("dask", "distributed")
+                 and not any(m == u or m.startswith(u + ".") for u in DASK_USERS)]
+    assert not offenders, "dask imported outside precompute/batch and precompute/cli/batch.py:\n" + "\n".join(offenders)
+    # Inside the batch package dask waits for a batch to run (the CLI lists `batch` without dask installed).
+    eager = [f"{_rel(m)}:{imp.line}" for m in MODULES if _in_tree(m, "precompute") for imp in imports_of(m)
+             if imp.target.split(".")[0] in ("dask", "distributed") and not imp.in_function]
+    assert not eager, "module-level dask imports:\n" + "\n".join(eager)
+
+
+def test_the_add_on_never_loads_the_batch_package():
+    graph = import_graph()
+    assert "precompute.batch" in _reachable("precompute.cli.app", graph)  # the scan does see the package
+    offenders = [m for m in MODULES if _in_tree(m, "addon") and any(
+        t == "precompute.batch" or t.startswith("precompute.batch.") or t == "precompute.cli.batch"
+        for t in _reachable(m, graph))]
+    assert not offenders, "add-on modules that load precompute.batch:\n" + "\n".join(offenders)

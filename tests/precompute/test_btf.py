@@ -97,8 +97,9 @@ def test_bundle_round_trip(tmp_path):
     """A mesh bake with BRDF and BTF products reads back through bundle.open."""
     s = presets.BakeSettings().replace(directions=32, bounces=1, brdf_lights=5, brdf_views=4, btf_views=5,
                                        btf_lights=3, btf_resolution=8)
+    # The mesh's own vertices, as the reference below samples them (the bake's default refines: test_surface_sampling).
     job = pipeline.MeshBakeJob(name="rt", mesh=sheet(6), materials=GREY, settings=s, products=("brdf", "btf"),
-                               rays=16)
+                               rays=16, sampling="mesh")
     path = pipeline.run_mesh_job(job, tmp_path / "rt.loom")
     b = bundle.open(path)
     b.verify()

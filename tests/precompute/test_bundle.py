@@ -412,7 +412,7 @@ def test_every_product_is_read_by_the_codec_of_its_name(baked):
         again = codec.read(b, entry)
         assert type(again) is type(b.product(name))
     assert b.visibility is b.product("visibility") and b.ellipses is b.product("shadow_ellipses")
-    one_line_bundle_error(lambda: products.codec("svbrdf"), "no codec for bundle product 'svbrdf'")
+    one_line_bundle_error(lambda: products.codec("sparkles"), "no codec for bundle product 'sparkles'")
     one_line_bundle_error(lambda: b.product("btf"), "bundle has no 'btf' product")
 
 

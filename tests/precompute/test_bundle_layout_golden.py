@@ -106,6 +106,10 @@ def layouts(tmp_path_factory):
         "brdf-mesh": ("brdf", "--mesh", d / "sheet.ply", "--lights", 3, "--views", 3),
         "btf-mesh": ("btf", "--mesh", d / "sheet.ply", "--views", 2, "--lights", 2, "--res", 8,
                      "--directions", 16),
+        # Chapters 8 and 9: a fit of the BTF bundle above, and a knit volume of the shipped jersey.
+        "svbrdf": ("svbrdf", d / "btf-mesh.loom", "--resolution", 4),
+        "volume-knit": ("volume", REPO / "presets" / "jersey-wool.toml", "--size", 8, 8, 4, "--shadow-directions", 4,
+                        "--shadow-rays", 4),
     }
     out = {}
     for kind, args in runs.items():

@@ -280,8 +280,8 @@ def test_any_edit_of_a_manifest_ends_well_or_in_one_bundle_error(sources, fresh,
 def test_unknown_products_and_json_nested_too_deep_are_bundle_errors(fresh):
     path = fresh("heightfield")
     doc = manifest(path)
-    write_manifest(path, dict(doc, products={**doc["products"], "svbrdf": {}}))
-    assert "entry 'products.svbrdf': expected a known product" in one_line(lambda: bundlemod.open(path))
+    write_manifest(path, dict(doc, products={**doc["products"], "sparkles": {}}))
+    assert "entry 'products.sparkles': expected a known product" in one_line(lambda: bundlemod.open(path))
     (path / "bundle.json").write_text("[" * 100000 + "]" * 100000)
     assert "bundle.json is corrupt" in one_line(lambda: bundlemod.open(path))
 

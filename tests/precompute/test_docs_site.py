@@ -8,6 +8,7 @@ import os
 import re
 import subprocess
 import sys
+import unicodedata
 from pathlib import Path
 
 import pytest
@@ -27,10 +28,11 @@ FENCE = re.compile(r"^```.*?^```", re.S | re.M)
 
 
 def _slug(heading: str) -> str:
-    """The anchor MkDocs' toc extension gives a heading (lower case, punctuation dropped, spaces → '-')."""
-    text = re.sub(r"[`*_]", "", heading.strip().lower())
-    text = re.sub(r"[^\w\s-]", "", text)
-    return re.sub(r"[\s]+", "-", text).strip("-")
+    """The anchor MkDocs' toc extension gives a heading: ASCII only, punctuation dropped, runs of spaces and
+    dashes → one '-', lower case (Python-Markdown's ``slugify``)."""
+    text = unicodedata.normalize("NFKD", re.sub(r"[`*]", "", heading)).encode("ascii", "ignore").decode("ascii")
+    text = re.sub(r"[^\w\s-]", "", text).strip().lower()
+    return re.sub(r"[-\s]+", "-", text)
 
 
 def _anchors(page: Path) -> set:

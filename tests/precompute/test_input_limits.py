@@ -142,7 +142,8 @@ def test_oversized_preset_file_is_refused(tmp_path):
 
 
 @pytest.mark.parametrize("table", [
-    "[yarn]\nplies = 1000000", "[yarn]\nfibres_per_ply = 4096", "[yarn]\nflyaways = 1e9",
+    # (the poplin's yarns are short: 4096 fibres per ply need a fine sampling to pass the limit)
+    "[yarn]\nplies = 1000000", "[yarn]\nfibres_per_ply = 4096\nsamples_per_radius = 300", "[yarn]\nflyaways = 1e9",
     "[yarn]\nsamples_per_radius = 1e9", "[yarn]\nsamples_per_turn = 100000000",
 ])
 def test_yarn_settings_that_would_exhaust_memory_are_refused(tmp_path, table):

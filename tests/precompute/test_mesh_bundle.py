@@ -39,7 +39,7 @@ def reference(discretization):
     from precompute.surfaces import prepare_mesh
 
     mesh, _ = prepare_mesh(two_material_sheet())
-    surf = meshgonio.build_surface(mesh, discretization, resolution=16)
+    surf = meshgonio.build_surface(mesh, discretization, resolution=16, sampling="auto")  # the bake's default
     vis = meshvis.surface_visibility(surf, directions.make(32))
     return surf, vis, ShadowFractions.fit(vis, 10)
 

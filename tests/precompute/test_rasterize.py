@@ -138,3 +138,21 @@ def test_rasterize_errors():
         rasterize(m, 8, max_crossings=2)
     with pytest.raises(InputError):
         rasterize(v, 8)
+
+
+def test_relaxed_flattened_weave_rasterizes_with_wider_yarns():
+    """A relaxed tile with flattened sections becomes a heightfield for chapter-6 bakes, with fewer holes."""
+    base = dict(pattern="twill 2/2", warp_spacing=1.0, weft_spacing=1.0, warp_radius=0.25, weft_radius=0.25)
+    round_ = rasterize(cloth_mesh(build_weave(WeaveSpec(**base)), sides=16), 96)
+    relaxed_tile = build_weave(WeaveSpec(**base, relax=True, section="ellipse", flattening=3.0))
+    flat = rasterize(cloth_mesh(relaxed_tile, sides=16), 96)
+    assert flat.tile.height.shape == (96, 96) and flat.tile.periodic
+    assert tuple(flat.tile.extent) == pytest.approx(tuple(relaxed_tile.period))
+    # Flattened yarns are wider: more of the tile is covered from above.
+    assert flat.hit.mean() > round_.hit.mean()
+    aspect = relaxed_tile.yarns[0].section.aspect
+    assert aspect > 1.02
+    # The section's half-width shows in the heightfield: a warp's footprint across x is about 2a wide.
+    a, _ = relaxed_tile.yarns[0].section.half_axes(0.25)
+    row = flat.hit[48]
+    assert row.mean() >= min(1.0, 2 * a) - 0.05
