@@ -39,15 +39,14 @@ import bpy
 
 from ...precompute.volume.shade import (BASE_CHANNELS, DIFFUSE_MODES, MIN_VIEW_COS, KnitMaterials, ambient_factor,
                                         quantities)
-from ..data import cloth_scale
-from ..data.bundles import absolute, stored
+from ..data.bundles import absolute
 from ..data.volume_images import chart_from_file, chart_image, volume_atlas
 from .cloth_terms import finish_outputs
 from .groups import BUILDER_KEY, cloth_group, to_tangent
 from .knit_parts import build_chart_group, build_level_group, build_light_group
 from .knit_shells import CULL_ATTRIBUTE, DEPTH_ATTRIBUTE, SPACING_ATTRIBUTE, ensure_modifier
 from .light_drivers import add_driver, default_key_light, drive_ambient, drive_key_light
-from .lights import has_light_nodes
+from .material_tags import tag_material
 
 BUILDER = "knit_volume"
 LIGHT_PREFIX = "Knit Volume Light"
@@ -375,22 +374,8 @@ def drive_camera(node, scene) -> None:
 
 
 def _tag(mat, b, key_light, tiling, uv_scale, created) -> None:
-    s = mat.loomlight
-    s.kind = 'VOLUME'
-    s.bundle_path = stored(b.path)
-    s.light_mode = 'PER_LIGHT' if has_light_nodes() else 'KEY_LIGHT'
-    s.key_light = key_light.name if key_light is not None else ""
-    mat[BUILDER_KEY] = BUILDER
-    if created:
-        s.use_real_scale = False  # no Tiling writes while the sizes are set
-        s.tile_size = cloth_scale.tile_size(b)
-        if uv_scale is not None:
-            s.uv_scale = uv_scale
-        s.use_real_scale = tiling is None
-        if tiling is not None:
-            cloth_scale.set_tiling(mat, (tiling, tiling) if isinstance(tiling, (int, float)) else tiling)
-    elif uv_scale is not None:
-        s.uv_scale = uv_scale
+    tag_material(mat, 'VOLUME', b, key_light, BUILDER, created=created, tiling=tiling, uv_scale=uv_scale,
+                 set_tiling=True)
 
 
 def default_thickness(mat) -> float:

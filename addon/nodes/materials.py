@@ -36,11 +36,11 @@ from ...precompute.core.errors import LoomlightError
 from ...precompute.shading import HeightfieldCloth
 from ..data import cloth_scale
 from ..data.bundle_images import FILE_KEY, btf_image, btf_layout, heightfield_images
-from ..data.bundles import absolute, stored
+from ..data.bundles import absolute
 from . import brdf_level, btf_cloth, heightfield_cloth, knit_volume, svbrdf_cloth
 from .groups import BUILDER_KEY
 from .light_drivers import default_key_light, drive_ambient, drive_key_light
-from .lights import has_light_nodes
+from .material_tags import tag_material
 
 MATERIAL_PREFIX = "Loomlight"
 #: Label of the Map Range node of the distance blend (:func:`.brdf_level.distance_blend`).
@@ -256,20 +256,7 @@ def _material(mat, name, kind, builder, b, key_light, fill, tiling, uv_scale):
         if created:
             bpy.data.materials.remove(mat)
         raise
-    s = mat.loomlight
-    s.kind = kind
-    s.bundle_path = stored(b.path)
-    s.light_mode = 'PER_LIGHT' if has_light_nodes() else 'KEY_LIGHT'
-    s.key_light = key_light.name if key_light is not None else ""
-    mat[BUILDER_KEY] = builder
-    if created:
-        s.use_real_scale = False  # no Tiling writes while the sizes are set
-        s.tile_size = cloth_scale.tile_size(b)
-        if uv_scale is not None:
-            s.uv_scale = uv_scale
-        s.use_real_scale = tiling is None
-    elif uv_scale is not None:
-        s.uv_scale = uv_scale  # a re-apply measures the object again (Real Scale follows it)
+    tag_material(mat, kind, b, key_light, builder, created=created, tiling=tiling, uv_scale=uv_scale)
     return mat
 
 
