@@ -366,7 +366,7 @@ def test_relaxed_denim_covers_97_percent():
     Measured: 0.86 parametric (round) → 0.98 relaxed; the warp crimps around the tighter weft (warp crimp
     about 3× the weft's, as in real denim) and its flattened sections close the gaps.
     """
-    parametric = build_weave(preset_spec("denim-twill"))
+    parametric = build_weave(preset_spec("denim-twill", relax=False, section="round"))  # the shipped one relaxes
     relaxed = build_weave(preset_spec("denim-twill", relax=True, section="ellipse"))
     r = relaxed.params["relax"]
     assert r["converged"] and section_separation(relaxed) > 0
@@ -404,7 +404,7 @@ def test_relaxed_jersey_covers_90_percent():
     Measured: 0.82 parametric → 0.914 relaxed; the legs flatten where they cross the loops below (aspect up
     to 2.2, mean 1.79), the fabric is about 1.5 yarn diameters thick, both courses alike.
     """
-    parametric = build_knit(preset_spec("jersey-wool"))
+    parametric = build_knit(preset_spec("jersey-wool", relax=False, section="round"))  # the shipped one relaxes
     spec = preset_spec("jersey-wool", relax=True, section="ellipse")
     relaxed = build_knit(spec)
     r = relaxed.params["relax"]
