@@ -208,7 +208,12 @@ class Preset:
                              f"(a weave or knit preset)")
         cloth = self.cloth() if cloth is None else cloth
         tex = None if self.textile is None else self.textile.tex_by_yarn(cloth)
-        return textile_report(cloth, tex=tex, units=self.units, resolution=resolution, mesh=mesh)
+        # The yarn envelopes: the same skeleton (relaxed as the preset says) without plies, for the trade's cover.
+        envelope = None
+        if self.yarn is not None:
+            envelope = build_weave(self.weave, name=self.name) if self.weave is not None else \
+                build_knit(self.knit, name=self.name)
+        return textile_report(cloth, tex=tex, units=self.units, resolution=resolution, mesh=mesh, envelope=envelope)
 
     def to_dict(self) -> dict:
         """Every setting, defaults included, as TOML/JSON types; ``from_dict(p.to_dict()) == p``.

@@ -254,7 +254,11 @@ def test_model_report_prints_the_figures_and_writes_nothing(tmp_path, monkeypatc
     rc, out, err = run_main("model", path, "--report")
     assert rc == 0, err
     r = presets.load(path).textile_report()
-    assert f"cover factor: {r.cover_top * 100:.1f}% from above, {r.cover_45 * 100:.1f}% at 45°" in out
+    assert (f"cover factor of the yarn envelopes: {r.envelope_top * 100:.1f}% from above, "
+            f"{r.envelope_45 * 100:.1f}% at 45°") in out
+    assert f"cover factor of the plies and fibres: {r.cover_top * 100:.1f}% from above" in out
+    # Plies lie inside their yarn's envelope: the envelope covers at least as much.
+    assert r.envelope_top >= r.cover_top - 1e-9
     assert f"crimp: warp {r.crimp['warp'] * 100:.2f}%, weft {r.crimp['weft'] * 100:.2f}%" in out
     assert f"areal density: {r.areal_density:.1f} g/m²" in out and "metres" in out
     assert list(tmp_path.iterdir()) == [path]
@@ -317,7 +321,8 @@ def test_inspect_prints_units_and_textile_figures(two_scales):
     t = a.manifest["statistics"]["textile"]
     assert a.tile["extent"] == pytest.approx([2 * 0.01 / 20, 2 * 0.01 / 16])  # two ends at 20/cm, two picks at 16/cm
     assert f"extent {a.tile['extent']} m," in out
-    assert f"textile: cover factor: {t['cover_top'] * 100:.1f}% from above" in out
+    assert f"textile: cover factor of the yarn envelopes: {t['envelope_top'] * 100:.1f}% from above" in out
+    assert f"textile: cover factor of the plies and fibres: {t['cover_top'] * 100:.1f}% from above" in out
     assert f"textile: areal density: {t['areal_density']:.1f} g/m²" in out
     rc, out, _ = run_main("inspect", b.path)
     assert "textile: cover factor" in out and "areal density: not known" in out

@@ -259,7 +259,11 @@ class TextileReport:
     Attributes
     ----------
     cover_top, cover_45 : float
-        Cover factor seen from above and at 45° elevation (mean over azimuths), [0, 1].
+        Cover factor seen from above and at 45° elevation (mean over azimuths), [0, 1], of the surface
+        measured (the tile's plies and fibres, with the grooves between twisted plies).
+    envelope_top, envelope_45 : float or None
+        The same of the yarn envelopes (each yarn as one solid of its section): the trade's cover factor,
+        which counts a yarn as opaque across its width; None when no envelope tile was given.
     crimp : dict
         ``{"warp": c, "weft": c}`` of a weave (empty for knits).
     aspect : float
@@ -282,10 +286,17 @@ class TextileReport:
     tightness: Optional[float]
     areal_density: Optional[float]
     units: Optional[str]
+    envelope_top: Optional[float] = None
+    envelope_45: Optional[float] = None
 
     def lines(self) -> list:
         """Human-readable lines, one figure each."""
-        out = [f"cover factor: {self.cover_top * 100:.1f}% from above, {self.cover_45 * 100:.1f}% at 45°"]
+        out = []
+        if self.envelope_top is not None:
+            out.append(f"cover factor of the yarn envelopes: {self.envelope_top * 100:.1f}% from above, "
+                       f"{self.envelope_45 * 100:.1f}% at 45°")
+        out.append(f"cover factor{' of the plies and fibres' if self.envelope_top is not None else ''}: "
+                   f"{self.cover_top * 100:.1f}% from above, {self.cover_45 * 100:.1f}% at 45°")
         if self.crimp:
             out.append("crimp: " + ", ".join(f"{k} {v * 100:.2f}%" for k, v in self.crimp.items()))
         out.append(f"yarn aspect ratio (width/height): {self.aspect:.3f}")
@@ -304,11 +315,13 @@ class TextileReport:
         """Plain JSON types."""
         return {"cover_top": self.cover_top, "cover_45": self.cover_45, "crimp": dict(self.crimp),
                 "aspect": self.aspect, "loop_length": self.loop_length, "tightness": self.tightness,
-                "areal_density": self.areal_density, "units": self.units}
+                "areal_density": self.areal_density, "units": self.units,
+                **({} if self.envelope_top is None else {"envelope_top": self.envelope_top,
+                                                         "envelope_45": self.envelope_45})}
 
 
 def textile_report(tile: ClothTile, *, tex=None, units: Optional[str] = None, resolution: int = 128,
-                   mesh: Optional[MeshTile] = None) -> TextileReport:
+                   mesh: Optional[MeshTile] = None, envelope: Optional[ClothTile] = None) -> TextileReport:
     """Every figure of :class:`TextileReport` for a weave or knit tile.
 
     Parameters
@@ -323,6 +336,8 @@ def textile_report(tile: ClothTile, *, tex=None, units: Optional[str] = None, re
         Rays per side of the cover grids.
     mesh : MeshTile, optional
         The surface to measure the cover on (default: the tile's tubes).
+    envelope : ClothTile, optional
+        The same yarns as solid tubes of their sections (no plies): its cover is reported too.
     """
     loop = loop_length(tile)
     surface = tile if mesh is None else mesh
@@ -340,4 +355,6 @@ def textile_report(tile: ClothTile, *, tex=None, units: Optional[str] = None, re
         tightness=tight,
         areal_density=areal_density(tile, tex) if metric else None,
         units=units,
+        envelope_top=None if envelope is None else cover_factor(envelope, 90.0, resolution=resolution),
+        envelope_45=None if envelope is None else cover_factor(envelope, 45.0, resolution=max(2, resolution // 2)),
     )
