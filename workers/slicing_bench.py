@@ -3,11 +3,11 @@
 Job parameters: ``planes`` (list of int), ``size`` (render size, px),
 ``repeat`` (frames timed per figure; the best is kept), ``scenes`` (names
 of ``precompute.slicing.scenes.SCENES``). For each scene and plane count the hybrid and the
-hardware algorithm (with and without the trivial reject in the shader)
-draw a semi-transparent 64×64×16 volume into a float offscreen of
+hardware algorithm (with and without the trivial reject in the shader, and
+with the reject but reading level 0 only instead of the mip levels) draw a semi-transparent 64×64×16 volume into a float offscreen of
 ``size``²; a one-pixel read-back ends each frame, so the time includes the
 GPU's work. Result: ``rows`` of (scene, triangles, planes, algorithm,
-reject, seconds per frame, fps).
+reject, mipmaps, seconds per frame, fps).
 """
 
 from __future__ import annotations
@@ -74,12 +74,15 @@ def run(folder) -> int:
             volume = slicer.SlicedVolume(prisms, _volume())
             vp, fwd = _view(verts)
             for planes in params.get("planes", [250, 500, 1000]):
-                for algorithm, reject in (("HYBRID", True), ("HARDWARE", False), ("HARDWARE", True)):
-                    settings = slicer.DrawSettings(planes=int(planes), algorithm=algorithm, reject=reject)
+                for algorithm, reject, mipmaps in (("HYBRID", True, True), ("HARDWARE", False, True),
+                                                   ("HARDWARE", True, True), ("HARDWARE", True, False)):
+                    settings = slicer.DrawSettings(planes=int(planes), algorithm=algorithm, reject=reject,
+                                                   mipmaps=mipmaps)
                     _frame(volume, vp, fwd, settings, offscreen, size)  # compile and upload once
                     best = min(_frame(volume, vp, fwd, settings, offscreen, size) for _ in range(repeat))
                     rows.append({"scene": name, "triangles": int(len(faces)), "planes": int(planes),
-                                 "algorithm": algorithm.lower(), "reject": reject, "seconds": best,
+                                 "algorithm": algorithm.lower(), "reject": reject, "mipmaps": mipmaps,
+                                 "seconds": best,
                                  "fps": 1.0 / best})
     finally:
         offscreen.free()

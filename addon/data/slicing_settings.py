@@ -60,6 +60,9 @@ class LoomlightVolumeSettings(bpy.types.PropertyGroup):
     algorithm: EnumProperty(name="Algorithm", items=ALGORITHMS, default='HARDWARE')
     reject: BoolProperty(name="Trivial Reject", default=True,
                          description="Skip prisms whose bounding sphere misses the plane (hardware: in the shader)")
+    mipmaps: BoolProperty(name="Mip Levels", default=True,
+                          description="Read the volume's mip levels by the pixel's footprint (off: level 0 only, "
+                                      "which aliases far away)")
     shading: EnumProperty(name="Shading", items=SHADINGS, default='VOLUME')
     opacity_scale: FloatProperty(name="Density", default=1.0, min=0.0, soft_max=10.0,
                                  description="Multiplies the volume's opacity")

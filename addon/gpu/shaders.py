@@ -14,7 +14,7 @@ from pathlib import Path
 
 import gpu
 
-__all__ = ["ALGORITHMS", "FRAGMENTS", "SOURCE_DIR", "program", "free", "ShaderError"]
+__all__ = ["ALGORITHMS", "FRAGMENTS", "MAX_LEVELS", "LEVEL_SAMPLERS", "SOURCE_DIR", "program", "free", "ShaderError"]
 
 #: shaders/ at the root of the extension package.
 SOURCE_DIR = Path(__file__).resolve().parents[2] / "shaders" / "slicing"
@@ -26,12 +26,18 @@ ALGORITHMS = {
     'HARDWARE': ("hardware.vert.glsl", (('FLOAT', 'vid'),)),
 }
 
+#: Mip levels the volume fragment program takes (samplers volume_0 … volume_7; keep equal to volume.frag.glsl).
+MAX_LEVELS = 8
+#: Sampler names of the volume's levels.
+LEVEL_SAMPLERS = tuple(f"volume_{k}" for k in range(MAX_LEVELS))
+
 #: Fragment programs → (source, samplers after the shared ones).
 FRAGMENTS = {
-    'VOLUME': ("volume.frag.glsl", ("volume",)),
+    'VOLUME': ("volume.frag.glsl", LEVEL_SAMPLERS),
     'KNIT': ("knit.frag.glsl", ("knit_a", "knit_b", "knit_c", "knit_shadow", "knit_params", "knit_chart")),
 }
-KNIT_3D = {"knit_a", "knit_b", "knit_c", "knit_shadow"}
+#: The 3D samplers (the others are 2D).
+SAMPLERS_3D = {"knit_a", "knit_b", "knit_c", "knit_shadow", *LEVEL_SAMPLERS}
 
 _cache: dict = {}
 
@@ -58,13 +64,13 @@ def _create_info(algorithm: str, fragment: str):
     info.vertex_out(iface)
     info.push_constant('MAT4', "view_projection")
     info.push_constant('VEC4', "plane")   # xyz normal (unit, toward the viewer), w offset
-    info.push_constant('VEC4', "stack")   # first offset, step, trivial reject, volume depth (voxels)
+    info.push_constant('VEC4', "stack")   # first offset, step, trivial reject, mip levels read (1: level 0 only)
     info.push_constant('VEC4', "shade")   # opacity scale, step ratio, ambient, shading mode
     info.push_constant('VEC4', "light")   # xyz direction toward the light, w: test against the scene depth
     info.sampler(0, 'FLOAT_2D', "prisms")
     info.sampler(1, 'FLOAT_2D', "scene_depth")
     for slot, name in enumerate(samplers, start=2):
-        info.sampler(slot, 'FLOAT_3D' if name in KNIT_3D or name == "volume" else 'FLOAT_2D', name)
+        info.sampler(slot, 'FLOAT_3D' if name in SAMPLERS_3D else 'FLOAT_2D', name)
     info.fragment_out(0, 'VEC4', "color")
     info.vertex_source(_source("prism_fetch.glsl") + "\n" + _source(vert_name))
     info.fragment_source(_source(frag_name))

@@ -51,6 +51,8 @@ class DrawSettings:
         Share of light that does not depend on the direction (shading 1).
     opacity_scale : float
         Multiplies the volume's opacity.
+    mipmaps : bool
+        Read the volume's mip levels by the pixel's footprint (two mixed); off: level 0 only.
     """
 
     planes: int = 250
@@ -60,6 +62,7 @@ class DrawSettings:
     light_direction: tuple = (0.3, 0.3, 0.9)
     ambient: float = 0.3
     opacity_scale: float = 1.0
+    mipmaps: bool = True
 
 
 def fan_indices(sizes: np.ndarray) -> np.ndarray:
@@ -89,18 +92,29 @@ class SlicedVolume:
     ----------
     prisms : precompute.slicing.Prisms
         World-space prisms (from the garment's evaluated mesh).
-    rgba : ndarray, shape (Z, Y, X, 4), float
-        The volume: linear colour and opacity per voxel (straight alpha).
+    rgba : ndarray, shape (Z, Y, X, 4), float, or a sequence of them
+        The volume: linear colour and opacity per voxel (straight alpha) — one array (its mip levels are
+        built with ``precompute.slicing.mips.rgba_levels``) or its levels, level 0 first (e.g. a knit
+        volume's own); at most ``shaders.MAX_LEVELS`` are uploaded.
+    knit : KnitTextures, optional
+        Instead of ``rgba``: the knitwear model's textures (level 0), with ``depth_voxels`` their Z.
     """
 
-    def __init__(self, prisms: slicing.Prisms, rgba: np.ndarray = None, *, knit=None, depth_voxels: int = None):
+    def __init__(self, prisms: slicing.Prisms, rgba=None, *, knit=None, depth_voxels: int = None):
         if (rgba is None) == (knit is None):
             raise ValueError("a sliced volume needs either RGBA voxels or knit textures")
         self.prisms = prisms
         self.knit = knit
-        self.depth_voxels = int(rgba.shape[0] if rgba is not None else depth_voxels)
+        levels = ()
+        if rgba is not None:
+            levels = tuple(rgba) if isinstance(rgba, (tuple, list)) else \
+                slicing.mips.rgba_levels(rgba, shaders.MAX_LEVELS)
+            levels = levels[:shaders.MAX_LEVELS]
+        #: The RGBA levels uploaded (level 0 first); empty for the knitwear model.
+        self.levels = levels
+        self.depth_voxels = int(levels[0].shape[0] if levels else depth_voxels)
         self.prism_texture = textures.prism_texture(prisms)
-        self.volume_texture = textures.volume_texture(rgba) if rgba is not None else None
+        self.level_textures = textures.volume_textures(levels)
         self._hardware_batch = None
         thickness = np.linalg.norm(prisms.top - prisms.base, axis=2).mean()
         #: Thickness of one voxel layer in world units: the opacity of a voxel is meant for this step.
@@ -194,7 +208,8 @@ class SlicedVolume:
         uniforms = {
             "view_projection": view_projection,
             "plane": (*stack.normal, 0.0),
-            "stack": (float(stack.offsets[0]), stack.spacing, float(settings.reject), float(self.depth_voxels)),
+            "stack": (float(stack.offsets[0]), stack.spacing, float(settings.reject),
+                      float(len(self.levels) if settings.mipmaps else 1)),
             "shade": (float(settings.opacity_scale), float(step_ratio), float(settings.ambient),
                       float(settings.shading)),
             "light": (*light, 1.0 if scene_depth is not None else 0.0),
@@ -206,7 +221,8 @@ class SlicedVolume:
             for name, tex in self.knit.samplers.items():
                 program.uniform_sampler(name, tex)
         else:
-            program.uniform_sampler("volume", self.volume_texture)
+            for k, name in enumerate(shaders.LEVEL_SAMPLERS):
+                program.uniform_sampler(name, self.level_textures[min(k, len(self.level_textures) - 1)])
         if scene_depth is not None:
             program.uniform_sampler("scene_depth", scene_depth)
         gpu.state.blend_set('ALPHA_PREMULT')

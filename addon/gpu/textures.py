@@ -1,9 +1,11 @@
-"""Uploads for the slicing shaders: the prism table (2D float texture) and the volume (3D texture).
+"""Uploads for the slicing shaders: the prism table (2D float texture) and the volume (3D textures, one per level).
 
 The prism table follows ``shaders/slicing/prism_fetch.glsl``: 16 RGBA texels
 per prism (six corners, six volume coordinates, bounding sphere, tangent
 frame), 256 prisms to a row, so that a mesh of any size fits the texture
-size limits (4096 texels wide).
+size limits (4096 texels wide). ``gpu.types.GPUTexture`` cannot upload a
+texture's own mip levels, so each level of a volume is a texture of its
+own (:func:`volume_textures`) and the fragment program picks and mixes them.
 """
 
 from __future__ import annotations
@@ -11,7 +13,8 @@ from __future__ import annotations
 import gpu
 import numpy as np
 
-__all__ = ["PRISM_TEXELS", "PRISMS_PER_ROW", "prism_table", "prism_texture", "volume_texture", "depth_texture"]
+__all__ = ["PRISM_TEXELS", "PRISMS_PER_ROW", "prism_table", "prism_texture", "volume_texture", "volume_textures",
+           "depth_texture"]
 
 #: Texels per prism and prisms per texture row (keep equal to prism_fetch.glsl).
 PRISM_TEXELS = 16
@@ -76,6 +79,11 @@ def volume_texture(rgba: np.ndarray, *, half: bool = True):
     tex.filter_mode(True)
     tex.extend_mode('REPEAT')
     return tex
+
+
+def volume_textures(levels, *, half: bool = True) -> list:
+    """Each mip level (Z_k, Y_k, X_k, 4) of a volume as its own 3D texture (:func:`volume_texture`), level 0 first."""
+    return [volume_texture(level, half=half) for level in levels]
 
 
 def depth_texture(depth: np.ndarray):

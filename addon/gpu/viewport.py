@@ -71,7 +71,7 @@ def prepared(obj, depsgraph):
         knit, depth = volume_sources.load_knit(s, key_light(depsgraph.scene))
         volume = slicer.SlicedVolume(prisms, knit=knit, depth_voxels=depth)
     else:
-        volume = slicer.SlicedVolume(prisms, volume_sources.load_rgba(s))
+        volume = slicer.SlicedVolume(prisms, volume_sources.load_levels(s))
     _cache[obj.name] = (key, volume)
     return volume
 
@@ -81,7 +81,7 @@ def draw_settings(s, scene=None) -> slicer.DrawSettings:
     direction = key_light(scene)[0] if scene is not None else (0.3, 0.3, 0.9)
     return slicer.DrawSettings(planes=s.planes, algorithm=s.algorithm, reject=s.reject,
                                shading=1 if s.shading == 'LIT' else 0, opacity_scale=s.opacity_scale,
-                               light_direction=direction)
+                               light_direction=direction, mipmaps=s.mipmaps)
 
 
 def draw_objects(context) -> None:

@@ -3,9 +3,9 @@
 Every source gives a (Z, Y, X, 4) float32 array of linear colour and
 per-voxel-step opacity (straight alpha), z from the surface (w = 0) up.
 
-* **Bundle**: the ``volume`` product's level 0 — material colours (k_d of
+* **Bundle**: the ``volume`` product's levels — material colours (k_d of
   its materials, or the chart's palette per stitch row when it has one) and
-  opacities;
+  opacities — level 0 and the bundle's own mip levels;
 * **OpenVDB**: Blender loads the file as a Volume data-block and a small
   geometry-node tree samples the grid at the voxel centres of a regular
   lattice over the grid's bounding box (Python has no direct access to VDB
@@ -23,10 +23,12 @@ import numpy as np
 
 from ...precompute import bundle as bundle_mod
 from ...precompute.core.errors import InputError
+from ...precompute.slicing.mips import rgba_levels
 from ...precompute.volume.shade import KnitMaterials
 from . import knit_textures
 
-__all__ = ["load_rgba", "load_knit", "bundle_rgba", "bundle_volume", "npy_rgba", "vdb_rgba", "MAX_VOXELS"]
+__all__ = ["load_rgba", "load_levels", "load_knit", "bundle_rgba", "bundle_levels", "bundle_volume", "npy_rgba",
+           "vdb_rgba", "MAX_VOXELS"]
 
 #: Largest volume uploaded (voxels): 512³ RGBA half floats would be 1 GiB of GPU memory.
 MAX_VOXELS = 64 * 1024 * 1024
@@ -61,10 +63,8 @@ def bundle_volume(path) -> tuple:
     return b, b.volume
 
 
-def bundle_rgba(path) -> np.ndarray:
-    """Colour and opacity of a bundle's ``volume`` product (level 0)."""
-    b, volume = bundle_volume(path)
-    level = volume.levels[0]
+def _level_rgba(b, volume, level) -> np.ndarray:
+    """Colour and opacity (Z, Y, X, 4) of one level of a bundle's knit volume."""
     colour = KnitMaterials.from_bundle(b).fields(level.material)[..., :3]
     if volume.chart is not None:
         # Without a stitch layout on the GPU, each stitch row of one period takes its chart colour.
@@ -72,8 +72,19 @@ def bundle_rgba(path) -> np.ndarray:
         rows = np.minimum((np.arange(y) * volume.stitches[1]) // y, volume.chart.indices.shape[0] - 1)
         palette = np.asarray(volume.chart.palette, dtype=np.float32)
         colour = np.broadcast_to(palette[volume.chart.indices[rows, 0]][None, :, None, :], (z, y, x, 3))
-    rgba = np.concatenate([colour, level.opacity[..., None]], axis=-1)
-    return _checked(rgba, str(path))
+    return np.concatenate([colour, level.opacity[..., None]], axis=-1)
+
+
+def bundle_levels(path) -> tuple:
+    """Colour and opacity of every mip level of a bundle's ``volume`` product (its own levels, level 0 first)."""
+    b, volume = bundle_volume(path)
+    return tuple(_checked(_level_rgba(b, volume, level), str(path)) for level in volume.levels)
+
+
+def bundle_rgba(path) -> np.ndarray:
+    """Colour and opacity of a bundle's ``volume`` product (level 0)."""
+    b, volume = bundle_volume(path)
+    return _checked(_level_rgba(b, volume, volume.levels[0]), str(path))
 
 
 def _sampler_tree(name: str, volume_obj, grid: str, attribute: str):
@@ -194,6 +205,17 @@ def load_knit(settings, light) -> tuple:
     b, volume = bundle_volume(path)
     look = knit_textures.KnitLook(irradiance=tuple(light[1]), ambient=0.0)
     return knit_textures.knit_textures(volume, KnitMaterials.from_bundle(b), look), volume.shape[0]
+
+
+def load_levels(settings) -> tuple:
+    """The mip levels (level 0 first) of the volume an object's settings name: a bundle's own levels, else
+    built from the voxels (``precompute.slicing.mips.rgba_levels``)."""
+    if settings.source == 'BUNDLE':
+        path = bpy.path.abspath(settings.filepath) if settings.filepath else ""
+        if not path:
+            raise InputError("no volume file is set (Loomlight Volume → File)")
+        return bundle_levels(path)
+    return rgba_levels(load_rgba(settings))
 
 
 def load_rgba(settings) -> np.ndarray:

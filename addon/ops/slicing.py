@@ -52,7 +52,7 @@ class LOOMLIGHT_OT_render_slices(bpy.types.Operator):
                 planes=self.planes or settings.planes,
                 algorithm=first.algorithm if self.algorithm == 'OBJECT' else self.algorithm,
                 reject=settings.reject, shading=settings.shading, opacity_scale=settings.opacity_scale,
-                light_direction=settings.light_direction)
+                light_direction=settings.light_direction, mipmaps=settings.mipmaps)
             render.render_slices(scene, depsgraph, volumes, path, settings)
         except (LoomlightError, shaders.ShaderError) as e:
             self.report({'ERROR'}, str(e))

@@ -42,6 +42,7 @@ class LOOMLIGHT_PT_volume(bpy.types.Panel):
         col.prop(s, "planes")
         col.prop(s, "algorithm")
         col.prop(s, "reject")
+        col.prop(s, "mipmaps")
         col.prop(s, "shading")
         col.prop(s, "opacity_scale")
         error = viewport.errors.get(obj.name)

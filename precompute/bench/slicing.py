@@ -70,12 +70,15 @@ def print_slicing(res: dict) -> None:
         print(f"GPU algorithms: not measured ({res.get('gpu_error', 'no worker')})")
         return
     print(f"GPU algorithms at {res['size']}² on {res['renderer']} ({res['backend']}), frames per second")
-    print(f"  {'scene':8} {'tris':>5} {'planes':>6} {'hybrid':>8} {'hw':>8} {'hw+reject':>10}")
+    print(f"  {'scene':8} {'tris':>5} {'planes':>6} {'hybrid':>8} {'hw':>8} {'hw+reject':>10} {'level 0':>8} "
+          f"{'mips/L0':>8}")
     table = {}
     for r in res["gpu"]:
         key = (r["scene"], r["triangles"], r["planes"])
         col = r["algorithm"] if r["algorithm"] == "hybrid" else ("hw+reject" if r["reject"] else "hw")
+        col = col if r.get("mipmaps", True) else "level 0"
         table.setdefault(key, {})[col] = r["fps"]
     for (scene, tris, planes), fps in table.items():
+        ratio = fps.get('hw+reject', 0) / fps['level 0'] if fps.get('level 0') else 0.0
         print(f"  {scene:8} {tris:5d} {planes:6d} {fps.get('hybrid', 0):8.2f} {fps.get('hw', 0):8.2f} "
-              f"{fps.get('hw+reject', 0):10.2f}")
+              f"{fps.get('hw+reject', 0):10.2f} {fps.get('level 0', 0):8.2f} {ratio:8.2f}")

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["sample_trilinear", "sheet_mapping", "march", "over"]
+__all__ = ["sample_trilinear", "sheet_mapping", "march", "march_levels", "over"]
 
 
 def sample_trilinear(rgba: np.ndarray, uvw: np.ndarray) -> np.ndarray:
@@ -103,17 +103,53 @@ def march(rgba, mapping, origins, direction, near: float, far: float, steps: int
     ndarray, shape (R, 4)
         Premultiplied colour and coverage of each ray.
     """
+    return march_levels((rgba,), mapping, origins, direction, near, far, steps, voxel_step * rgba.shape[0], 0.0)
+
+
+def march_levels(levels, mapping, origins, direction, near: float, far: float, steps: int, thickness: float,
+                 lam) -> np.ndarray:
+    """Front-to-back volume rendering through mip levels, two levels mixed per sample as the slicer does.
+
+    Parameters
+    ----------
+    levels : sequence of ndarray, each (Z_k, Y_k, X_k, 4)
+        Level 0 first (e.g. :func:`precompute.slicing.mips.rgba_levels`); a level's opacity is of one of
+        its own steps, ``thickness / Z_k``.
+    mapping, origins, direction, near, far, steps
+        As :func:`march`.
+    thickness : float
+        World height of the shell (w from 0 to 1).
+    lam : float or ndarray, shape (R,)
+        Level λ read by each ray (:func:`precompute.slicing.mips.level_of`): levels ⌊λ⌋ and ⌊λ⌋ + 1 are
+        sampled, each sample's premultiplied colour and opacity mixed with λ − ⌊λ⌋.
+
+    Returns
+    -------
+    ndarray, shape (R, 4)
+        Premultiplied colour and coverage of each ray.
+    """
     d = np.asarray(direction, dtype=np.float64)
+    r = len(origins)
     ds = (far - near) / steps
-    colour = np.zeros((len(origins), 3))
-    trans = np.ones(len(origins))
-    exponent = ds / voxel_step
+    lam = np.clip(np.broadcast_to(np.asarray(lam, dtype=np.float64), (r,)), 0.0, len(levels) - 1)
+    k0 = np.floor(lam).astype(np.int64)
+    k1 = np.minimum(k0 + 1, len(levels) - 1)
+    frac = lam - k0
+    weights = [np.where(k0 == k, 1.0 - frac, 0.0) + np.where(k1 == k, frac, 0.0) for k in range(len(levels))]
+    used = [k for k in range(len(levels)) if weights[k].any()]
+    colour = np.zeros((r, 3))
+    trans = np.ones(r)
     for i in range(steps):
         p = origins + (near + (i + 0.5) * ds) * d
         uvw, inside = mapping(p)
-        s = sample_trilinear(rgba, uvw)
-        a = np.where(inside, 1.0 - np.power(np.clip(1.0 - s[:, 3], 0.0, 1.0), exponent), 0.0)
-        colour += (trans * a)[:, None] * s[:, :3]
+        rgb, a = np.zeros((r, 3)), np.zeros(r)
+        for k in used:
+            s = sample_trilinear(levels[k], uvw)
+            a_k = 1.0 - np.power(np.clip(1.0 - s[:, 3], 0.0, 1.0), ds * levels[k].shape[0] / thickness)
+            rgb += (weights[k] * a_k)[:, None] * s[:, :3]
+            a += weights[k] * a_k
+        a = np.where(inside, a, 0.0)
+        colour += trans[:, None] * np.where(inside[:, None], rgb, 0.0)
         trans *= 1.0 - a
     return np.concatenate([colour, (1.0 - trans)[:, None]], axis=1)
 

@@ -58,23 +58,33 @@ def _view(direction):
     return proj @ view, near, far
 
 
-def _draw(volume, vp, direction, settings):
-    off = gpu.types.GPUOffScreen(SIZE, SIZE, format='RGBA32F')
+def _draw(volume, vp, direction, settings, size=SIZE):
+    off = gpu.types.GPUOffScreen(size, size, format='RGBA32F')
     try:
         with off.bind():
             fb = gpu.state.active_framebuffer_get()
             fb.clear(color=(0, 0, 0, 0))
             volume.draw(vp, direction, settings)
-            return np.array(fb.read_color(0, 0, SIZE, SIZE, 4, 0, 'FLOAT').to_list()).reshape(SIZE, SIZE, 4)
+            return np.array(fb.read_color(0, 0, size, size, 4, 0, 'FLOAT').to_list()).reshape(size, size, 4)
     finally:
         off.free()
 
 
-def _pixel_rays(vp):
-    ndc = (np.arange(SIZE) + 0.5) / SIZE * 2 - 1
+def _pixel_rays(vp, size=SIZE, sub=1):
+    """Origins (size·sub)² × 3 of rays through the pixel centres, ``sub`` × ``sub`` per pixel, on the near plane."""
+    ndc = (np.arange(size * sub) + 0.5) / (size * sub) * 2 - 1
     nx, ny = np.meshgrid(ndc, ndc)
-    pts = np.stack([nx.ravel(), ny.ravel(), -np.ones(SIZE * SIZE), np.ones(SIZE * SIZE)], 1) @ np.array(vp.inverted()).T
+    n = nx.size
+    pts = np.stack([nx.ravel(), ny.ravel(), -np.ones(n), np.ones(n)], 1) @ np.array(vp.inverted()).T
     return pts[:, :3] / pts[:, 3:4]
+
+
+def sheet_footprint(vp, tiling, size, pixels=SIZE):
+    """Level-0 voxels per pixel on the sheet's planes under an orthographic view (``precompute.slicing.mips``)."""
+    from loomlight.precompute.slicing import mips
+    inv = np.array(vp.inverted())
+    step = [(inv @ np.array([2.0 / pixels * (i == 0), 2.0 / pixels * (i == 1), 0.0, 0.0]))[:2] for i in (0, 1)]
+    return float(mips.footprint(step[0] * tiling, step[1] * tiling, size))
 
 
 @pytest.fixture(scope="module")
@@ -86,8 +96,12 @@ def scene_data(gpu_modules):
     rgba = _volume()
     direction = np.array([-0.3, -0.2, -1.0]) / np.linalg.norm([-0.3, -0.2, -1.0])
     vp, near, far = _view(direction)
-    ref = reference.march(rgba.astype(np.float64), reference.sheet_mapping((1, 1), THICKNESS, (2, 2)), _pixel_rays(vp),
-                          direction, 0.0, far - near, 2400, THICKNESS / rgba.shape[0]).reshape(SIZE, SIZE, 4)
+    # The reference reads the mip levels the shader picks: λ from the (constant) footprint of a pixel.
+    levels = slicing.mips.rgba_levels(rgba)
+    lam = slicing.mips.level_of(sheet_footprint(vp, (2.0, 2.0), rgba.shape[2:0:-1]), len(levels))
+    assert 0.0 < lam < 1.0                                   # levels 0 and 1 are mixed here
+    ref = reference.march_levels(levels, reference.sheet_mapping((1, 1), THICKNESS, (2, 2)), _pixel_rays(vp),
+                                 direction, 0.0, far - near, 2400, THICKNESS, lam).reshape(SIZE, SIZE, 4)
     return slicer.SlicedVolume(prisms, rgba), vp, direction, ref, prisms
 
 
@@ -302,6 +316,17 @@ def test_a_baked_knit_volume_bundle_slices_with_the_knitwear_model(gpu_modules, 
     obj = bpy.context.active_object
     s = obj.loomlight_volume
     s.source, s.filepath, s.shading, s.thickness, s.tiling = 'BUNDLE', str(out), 'KNIT', 0.1, (12.0, 6.0)
+    # Volume shading takes the bundle's own mip levels (not levels rebuilt from level 0).
+    from loomlight.addon.gpu import volume_sources
+    from loomlight.precompute import bundle
+    own = bundle.open(out).volume.levels
+    levels = volume_sources.bundle_levels(out)
+    assert [lv.shape[:3] for lv in levels] == [lv.shape for lv in own] and len(levels) > 2
+    for lv, mine in zip(own, levels):
+        np.testing.assert_allclose(mine[..., 3], lv.opacity)
+    s.shading = 'VOLUME'
+    assert len(viewport.prepared(obj, bpy.context.evaluated_depsgraph_get()).levels) == min(len(own), 8)
+    s.shading = 'KNIT'
     volume = viewport.prepared(obj, bpy.context.evaluated_depsgraph_get())
     assert volume.fragment == 'KNIT' and volume.depth_voxels == 4
     assert bpy.ops.loomlight.check_volume() == {'FINISHED'}
@@ -315,3 +340,44 @@ def test_a_baked_knit_volume_bundle_slices_with_the_knitwear_model(gpu_modules, 
     diff = np.abs(images[0] - images[1])
     print(f"software vs hardware on the sphere: mean {diff.mean() * 255:.2f}/255, max {diff.max() * 255:.1f}/255")
     assert diff.mean() <= TOLERANCE
+
+
+def _onto_top(origins, direction, thickness):
+    """Move parallel rays' origins to where they enter the shell's top (z = thickness): march 0 → T / |d_z|."""
+    return origins + ((thickness - origins[:, 2]) / direction[2])[:, None] * direction
+
+
+def test_minified_volumes_read_their_mip_levels_and_alias_less(gpu_modules):
+    """Far away (≈ 12 voxels per pixel) the mipped slicer matches the CPU march through the same levels and is
+    far closer to the supersampled truth (level 0, 6 × 6 rays per pixel) than the slicer reading level 0 only."""
+    slicer, slicing, reference = gpu_modules
+    size, tiling, sub = 48, (8.0, 8.0), 6
+    rng = np.random.default_rng(7)
+    z, y, x = 8, 64, 64
+    rgba = np.concatenate([rng.uniform(0.1, 0.9, (z, y, x, 3)), rng.uniform(0.0, 0.5, (z, y, x, 1))], -1)
+    rgba = rgba.astype(np.float32)
+    v, f = _sheet()
+    prisms = slicing.Prisms.from_mesh(v, f, np.tile([0, 0, 1.0], (len(v), 1)), THICKNESS, uvs=v[:, :2], tiling=tiling)
+    volume = slicer.SlicedVolume(prisms, rgba)
+    assert len(volume.levels) == 7 and volume.levels[-1].shape == (1, 1, 1, 4)
+    direction = np.array([-0.3, -0.2, -1.0]) / np.linalg.norm([-0.3, -0.2, -1.0])
+    vp, _, _ = _view(direction)
+    lam = float(slicing.mips.level_of(sheet_footprint(vp, tiling, (x, y), size), len(volume.levels)))
+    assert 3.0 < lam < 4.5
+    images = {m: _draw(volume, vp, direction, slicer.DrawSettings(planes=300, mipmaps=m), size) for m in (True, False)}
+    mapping = reference.sheet_mapping((1, 1), THICKNESS, tiling)
+    far, steps = THICKNESS / abs(direction[2]), 96
+    same = reference.march_levels(volume.levels, mapping, _onto_top(_pixel_rays(vp, size), direction, THICKNESS),
+                                  direction, 0.0, far, steps, THICKNESS, lam).reshape(size, size, 4)
+    fine = reference.march_levels((rgba,), mapping, _onto_top(_pixel_rays(vp, size, sub), direction, THICKNESS),
+                                  direction, 0.0, far, steps, THICKNESS, 0.0)
+    truth = fine.reshape(size, sub, size, sub, 4).mean(axis=(1, 3))
+    inside = same[..., 3] > 0.05
+    assert inside.mean() > 0.3                               # the sheet fills 40 % of the view
+    diff = np.abs(images[True] - same)[inside]
+    assert diff.mean() <= TOLERANCE, f"mipped slicer vs the march through its levels: {diff.mean() * 255:.2f}/255"
+    err_mip = np.abs(images[True] - truth)[inside].mean()
+    err_l0 = np.abs(images[False] - truth)[inside].mean()
+    print(f"λ {lam:.2f}: vs same levels {diff.mean() * 255:.2f}/255; vs supersampled: mipped {err_mip * 255:.2f}/255, "
+          f"level 0 only {err_l0 * 255:.2f}/255")
+    assert err_mip < 0.5 * err_l0
