@@ -1,6 +1,6 @@
 """Farm bakes: many presets, each split below the preset, on ``dask.distributed`` (docs/farm.md).
 
-- :mod:`.plan`: presets → blocks (visibility directions, BRDF/BTF lights, SVBRDF, volume, surface);
+- :mod:`.plan`: presets → blocks (visibility directions, BRDF/BTF lights, SVBRDF, volume parts, surface);
 - :mod:`.tasks`: the picklable top-level task functions, run in worker processes;
 - :mod:`.merge`: block results → the bundle, through the bake's own writers (byte-identical to a local bake);
 - :mod:`.run`: the driver (:func:`run_batch`): local cluster or a running scheduler, progress, resume.

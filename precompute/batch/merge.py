@@ -5,9 +5,13 @@ BTF lights concatenated, visibility directions already merged by the
 ``rest`` block — and written with
 :func:`precompute.bake.heightfield.write_bundle` or
 :func:`precompute.bake.mesh.write_mesh_bundle`: the same codecs, manifest
-and atomic commit as a local bake. Only ``provenance.timings`` differ: they
-hold the seconds the blocks of each stage took on their workers, summed
-(the surface block counts as ``setup``).
+and atomic commit as a local bake; a knit volume is assembled from its
+parts (:func:`precompute.volume.parts.assemble`) as a local build
+assembles it, and a ``batch --volume`` bundle is written by the ``volume``
+command's writer (:func:`precompute.bake.volume.write_volume_bundle`).
+Only ``provenance.timings`` differ: they hold the seconds the blocks of
+each stage took on their workers, summed (the surface block counts as
+``setup``).
 """
 
 from __future__ import annotations
@@ -17,21 +21,27 @@ from pathlib import Path
 
 import numpy as np
 
+from .. import presets
 from ..bake import heightfield as hfbake
 from ..bake import mesh as meshbake
 from ..bake.memory import check_memory, check_mesh_memory
 from ..bake.stages import StageClock, direction_set
 from ..bake.svbrdf import check_svbrdf_memory
+from ..bake.volume import check_volume_memory, volume_settings, write_volume_bundle
 from ..core import microbrdf
 from ..core.errors import InputError
 from ..core.progress import Progress
 from ..measure.gonio import BRDFTable
-from .plan import PresetPlan
-from .tasks import concat_btf, job_of
+from .plan import VOLUME_KINDS, PresetPlan
+from .tasks import TaskSpec, concat_btf, job_of, merged_volume
 
 #: Stage name of each block kind in ``provenance.timings`` (the local drivers' names).
 STAGE_OF = {"visibility": "visibility", "rest": "rest", "brdf": "brdf", "btf": "btf", "svbrdf_btf": "svbrdf",
-            "svbrdf": "svbrdf", "volume": "volume", "surface": "setup"}
+            "svbrdf": "svbrdf", "surface": "setup", **{k: "volume" for k in VOLUME_KINDS}}
+
+#: The volume's own timing (``Volume.parameters["timings"]``, as :func:`precompute.volume.build` names them).
+VOLUME_STEP = {"volume_slab": "voxelize", "volume_grid": "voxelize", "volume_shadow": "shadows",
+               "volume_lit": "shadows", "volume_scatter": "scatter"}
 
 
 @dataclass(frozen=True)
@@ -100,20 +110,43 @@ def write_mesh(plan: PresetPlan, results: dict, *, force: bool, progress: Progre
     made.btf = concat_btf([r.value for r in btf_parts]) if btf_parts else None
     timed = [surf] + brdf_parts + btf_parts
     timed += by_kind(plan, results, "svbrdf_btf")
-    for kind in ("svbrdf", "volume"):
-        for r in by_kind(plan, results, kind):
-            timed.append(r)
-            if kind == "svbrdf":
-                made.svbrdf = r.value
-                stats.update(r.stats)
-            else:
-                made.volume = r.value
+    for r in by_kind(plan, results, "svbrdf"):
+        timed.append(r)
+        made.svbrdf = r.value
+        stats.update(r.stats)
+    if plan.of_kind("volume_lit"):
+        made.volume, parts = volume_of_plan(plan, results)
+        timed += parts
     return meshbake.write_mesh_bundle(plan.out, job, part.mesh, direction_set(s), made, stats, stage_clock(timed),
                                       est, force=force, progress=progress)
+
+
+def volume_of_plan(plan: PresetPlan, results: dict) -> tuple:
+    """(Volume, its blocks' results): the knit volume assembled from its parts, with their summed timings."""
+    timed = [r for kind in VOLUME_KINDS for r in by_kind(plan, results, kind)]
+    steps: dict = {}
+    for r in timed:
+        steps[VOLUME_STEP[r.block.kind]] = steps.get(VOLUME_STEP[r.block.kind], 0.0) + float(r.seconds)
+    (lit,) = by_kind(plan, results, "volume_lit")
+    spec = TaskSpec(plan.preset, plan.digest, lit.block, volume_only=plan.kind == "volume")
+    return merged_volume(spec, lit, by_kind(plan, results, "volume_scatter"), steps), timed
+
+
+def write_volume(plan: PresetPlan, results: dict, *, force: bool, progress: Progress = None,
+                 max_memory=None) -> Path:
+    """Write a ``batch --volume`` preset's bundle: the ``volume`` command's, from the volume's parts."""
+    p = presets.load(plan.preset)
+    if p.digest() != plan.digest:
+        raise InputError(f"preset {plan.preset} changed since the batch was planned; plan it again")
+    settings = volume_settings(p)
+    est = check_volume_memory(settings, max(1, len(p.materials)), max_memory)
+    vol, timed = volume_of_plan(plan, results)
+    return write_volume_bundle(plan.out, plan.preset, p, settings, vol, est,
+                               {"volume": sum(float(r.seconds) for r in timed)}, force=force, progress=progress)
 
 
 def write_preset(plan: PresetPlan, results: dict, *, force: bool, progress: Progress = None,
                  max_memory=None) -> Path:
     """Write the bundle of a preset whose blocks are all in ``results``; return its path."""
-    write = write_heightfield if plan.kind == "heightfield" else write_mesh
+    write = {"heightfield": write_heightfield, "volume": write_volume}.get(plan.kind, write_mesh)
     return write(plan, results, force=force, progress=progress, max_memory=max_memory)

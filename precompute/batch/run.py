@@ -34,7 +34,7 @@ from ..bundle import check_output
 from ..core import atomic
 from ..core.errors import CancelledError, InputError, LoomlightError
 from .merge import write_preset
-from .plan import DEPENDS, VISIBILITY_BLOCK, PresetPlan, duplicate_names, plan_preset
+from .plan import VISIBILITY_BLOCK, PresetPlan, duplicate_names, inputs_of, plan_preset
 from .tasks import TaskResult, TaskSpec, run_block
 
 #: The work directory's name inside the output folder.
@@ -233,7 +233,7 @@ def connect(workers: Optional[int], scheduler: Optional[str], timeout: Optional[
 def run_batch(presets, out_dir, *, workers: Optional[int] = None, scheduler: Optional[str] = None,
               resume: bool = False, force: bool = False, events: Optional[Callable] = None,
               max_memory=None, threads: Optional[int] = None, timeout: Optional[float] = None,
-              visibility_block: int = VISIBILITY_BLOCK) -> list:
+              visibility_block: int = VISIBILITY_BLOCK, volume_only: bool = False) -> list:
     """Bake every preset into ``out_dir/NAME.loom`` on dask.distributed.
 
     Parameters
@@ -260,6 +260,9 @@ def run_batch(presets, out_dir, *, workers: Optional[int] = None, scheduler: Opt
         Seconds the whole batch may take; the presets not done by then fail.
     visibility_block : int
         Directions per visibility task of a heightfield preset.
+    volume_only : bool
+        Bake each preset's knit volume alone, the bundle of the ``volume``
+        command (``batch --volume``); a preset without strands fails.
 
     Returns
     -------
@@ -276,7 +279,7 @@ def run_batch(presets, out_dir, *, workers: Optional[int] = None, scheduler: Opt
     order = []
     for i, path in enumerate(presets):
         try:
-            plan = plan_preset(path, out_dir, visibility_block=visibility_block)
+            plan = plan_preset(path, out_dir, visibility_block=visibility_block, volume_only=volume_only)
         except LoomlightError as exc:
             key = f"#{i}"
             batch.outcomes[key] = Outcome(str(path), status="failed", error=one_line(exc))
@@ -324,17 +327,17 @@ def submit_and_collect(client, batch: Batch, todo, timeout: Optional[float]) -> 
     for plan in todo:
         batch.started[plan.key] = time.perf_counter()
         have = batch.results[plan.key]
-        made: dict = {}  # block kind → its results or futures, in block order (what a merging block takes)
+        made: dict = {}  # block name → its result or future (what a merging block takes; blocks come in order)
         for b in plan.blocks:
-            spec = TaskSpec(plan.preset, plan.digest, b, batch.threads)
+            spec = TaskSpec(plan.preset, plan.digest, b, batch.threads, volume_only=plan.kind == "volume")
             if b.name in have:
-                made.setdefault(b.kind, []).append(have[b.name])
+                made[b.name] = have[b.name]
                 continue
             key = f"{plan.key}-{b.name}-{time.time_ns()}"
-            inputs = made.get(DEPENDS[b.kind], []) if b.kind in DEPENDS else []
+            inputs = [made[x.name] for x in inputs_of(plan, b)]
             fut = client.submit(run_block, spec, *inputs, key=key, pure=False, retries=0)
             futures[fut] = (plan, b)
-            made.setdefault(b.kind, []).append(fut)
+            made[b.name] = fut
         batch.emit(plan, f"{len(plan.blocks) - len(have)} of {len(plan.blocks)} blocks submitted")
         if len(have) == len(plan.blocks):  # every block kept from an earlier run
             batch.write(plan)

@@ -23,7 +23,7 @@ from typing import Optional
 
 import numpy as np
 
-from .. import visibility
+from .. import presets, visibility
 from ..bake import heightfield as hfbake
 from ..bake import mesh as meshbake
 from ..bake.jobs import MeshBakeJob, mesh_setting, preset_job
@@ -42,6 +42,9 @@ from ..surfaces import prepare_mesh
 from ..transport import scatter_regions
 from ..visibility.shadows import curvature as curvmod
 from ..visibility.shadows import ellipses as shadows
+from ..volume import parts
+from ..volume.job import volume_job
+from ..volume.shadows import shadow_directions
 from .plan import DEPENDS, Block
 
 #: Presets (and their engines) a worker process keeps for later blocks.
@@ -61,12 +64,16 @@ class TaskSpec:
     block : Block
     threads : int or None
         Ray tracing threads of the task (None: all the worker's CPUs).
+    volume_only : bool
+        The preset's knit volume alone (``batch --volume``): its volume job
+        is the ``volume`` command's, not the mesh bake's.
     """
 
     preset: str
     digest: str
     block: Block
     threads: Optional[int] = None
+    volume_only: bool = False
 
 
 @dataclass(frozen=True)
@@ -256,9 +263,83 @@ def svbrdf_fit_block(spec: TaskSpec, *parts) -> tuple:
     return fitted, fit_statistics(fitted)
 
 
-def volume_block(spec: TaskSpec):
-    """The knit volume of the preset (``[bake] volume = true``)."""
-    return job_of(spec.preset, spec.digest).volume.run()
+# ------------------------------------------------------------------ knit volume parts
+@lru_cache(maxsize=CACHED_PRESETS)
+def volume_alone(preset: str, digest: str):
+    """The ``volume`` command's job of a preset file (``batch --volume``; kept per process)."""
+    loaded = presets.load(preset)
+    if loaded.digest() != digest:
+        raise InputError(f"preset {preset} changed since the batch was planned; plan it again")
+    return volume_job(loaded)
+
+
+def volume_of(spec: TaskSpec):
+    """The VolumeJob a block belongs to: the ``volume`` command's, or the mesh bake's (``[bake] volume``)."""
+    if spec.volume_only:
+        return volume_alone(spec.preset, spec.digest)
+    job = job_of(spec.preset, spec.digest)
+    if job.volume is None:
+        raise InputError(f"preset {spec.preset} has no knit volume to bake ([bake] volume = true)")
+    return job.volume
+
+
+@lru_cache(maxsize=CACHED_PRESETS)
+def strands(preset: str, digest: str, volume_only: bool) -> parts.Strands:
+    """The segments and grid box of a preset's volume (kept per process for its other slabs)."""
+    return parts.strands_of(volume_of(TaskSpec(preset, digest, Block("volume_slab"), None, volume_only)).tile)
+
+
+def strands_for(spec: TaskSpec) -> parts.Strands:
+    """:func:`strands` of a task's preset."""
+    return strands(spec.preset, spec.digest, spec.volume_only)
+
+
+def volume_slab_block(spec: TaskSpec):
+    """Level 0's sums of the grid rows ``[lo, hi)`` (a VoxelSums)."""
+    v = volume_of(spec)
+    return parts.voxel_slab(strands_for(spec), v.settings.shape, (spec.block.lo, spec.block.hi))
+
+
+def volume_grid_block(spec: TaskSpec, *slabs) -> parts.Grid:
+    """Level 0 stacked from its slabs and every mip level (no shadows)."""
+    return parts.grid_of(strands_for(spec), volume_of(spec).settings.shape, values_of(slabs))
+
+
+def volume_shadow_block(spec: TaskSpec, grid) -> tuple:
+    """Every level's transmittances towards the traced shadow directions ``[lo, hi)``."""
+    (grid,) = values_of([grid])
+    return parts.shadow_block(grid, volume_of(spec).settings.shadow_rays, (spec.block.lo, spec.block.hi))
+
+
+def volume_lit_block(spec: TaskSpec, grid, *blocks) -> parts.Grid:
+    """Every level with its shadow fractions, from all the shadow blocks."""
+    s = volume_of(spec).settings
+    (grid,) = values_of([grid])
+    return parts.lit(grid, shadow_directions(s.shadow_directions), s.shadow_rays, values_of(blocks))
+
+
+def volume_scatter_block(spec: TaskSpec, grid, *previous) -> tuple:
+    """Scattering order ``block.order + 1`` in the layers ``[lo, hi)`` (of level 0) of every level of the lit grid."""
+    v = volume_of(spec)
+    (grid,) = values_of([grid])
+    return parts.scatter_block(grid, v.settings, shadow_directions(v.settings.shadow_directions), spec.block.order,
+                               (spec.block.lo, spec.block.hi), values_of(previous), albedo=v.albedo, seed=v.seed)
+
+
+def merged_volume(spec: TaskSpec, lit, scatter, timings: dict):
+    """The Volume of a preset from its lit grid and scattering blocks (what a local build returns).
+
+    ``scatter``: the ``volume_scatter`` results in block order (order by order).
+    """
+    v = volume_of(spec)
+    (lit,) = values_of([lit])
+    orders: list = [[] for _ in range(int(v.settings.scatter_bounces) if v.settings.scatter else 0)]
+    for r in scatter:
+        if not isinstance(r, TaskResult) or r.block.order >= len(orders):
+            raise InputError("scattering blocks must be the results of the plan's volume_scatter blocks")
+        orders[r.block.order].append(r.value)
+    return parts.assemble(v.tile, v.settings, lit, shadow_directions(v.settings.shadow_directions),
+                          scatter=orders, chart=v.chart, albedo=v.albedo, seed=v.seed, timings=timings)
 
 
 def surface_block(spec: TaskSpec) -> tuple:
@@ -291,8 +372,9 @@ def surface_block(spec: TaskSpec) -> tuple:
 
 #: Block kind → the function that computes it (kinds in DEPENDS also take the blocks they merge).
 RUNNERS = {"visibility": visibility_block, "rest": rest_block, "brdf": brdf_block, "btf": btf_block,
-           "svbrdf_btf": svbrdf_btf_block, "svbrdf": svbrdf_fit_block, "volume": volume_block,
-           "surface": surface_block}
+           "svbrdf_btf": svbrdf_btf_block, "svbrdf": svbrdf_fit_block, "volume_slab": volume_slab_block,
+           "volume_grid": volume_grid_block, "volume_shadow": volume_shadow_block, "volume_lit": volume_lit_block,
+           "volume_scatter": volume_scatter_block, "surface": surface_block}
 
 #: Kinds whose runner returns (value, manifest statistics).
 WITH_STATS = ("rest", "svbrdf", "surface")
@@ -307,8 +389,10 @@ def run_block(spec: TaskSpec, *inputs) -> TaskResult:
         ``value`` per kind: ``visibility`` a HeightfieldVisibility of the
         block's directions; ``rest`` heightfield Products; ``brdf`` a
         BRDFTable and ``btf``, ``svbrdf_btf`` a BTF of the block's lights;
-        ``svbrdf`` an SVBRDF; ``volume`` a Volume; ``surface`` a
-        :class:`MeshSurface`.
+        ``svbrdf`` an SVBRDF; ``volume_slab`` a VoxelSums of its rows,
+        ``volume_grid`` and ``volume_lit`` a :class:`~precompute.volume.parts.Grid`,
+        ``volume_shadow`` and ``volume_scatter`` a tuple of arrays per level;
+        ``surface`` a :class:`MeshSurface`.
     """
     t0 = time.perf_counter()
     kind = spec.block.kind

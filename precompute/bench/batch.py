@@ -7,7 +7,12 @@ Measures, in one run on this machine (best of ``repeat``):
   and by :func:`precompute.batch.run_batch` on a local cluster of 2 worker
   processes — seconds of each, cluster start included, and their ratio;
 * the scaling of one weave's BTF (64 lights: 4 light blocks) over 1 and 2
-  workers — seconds and speed-up.
+  workers — seconds and speed-up;
+* one knit volume (a fibre-level jersey, 2 plies × 12 fibres, 128 × 128 ×
+  8 voxels, 32 shadow directions from 128 traced, the scattering pass with
+  16 rays and 2 orders: 4 voxel slabs, 8 shadow blocks, 2 × 4 scattering
+  blocks) built in this process (:func:`precompute.bake.bake_volume`) and
+  by ``batch --volume`` over 1 and 2 workers — seconds and speed-up.
 
 The presets are written to a temporary folder (generated, so the figures do
 not move when the shipped presets change). On a machine with fewer cores
@@ -22,11 +27,11 @@ import shutil
 import tempfile
 from pathlib import Path
 
-from ..bake import bake_preset
+from ..bake import bake_preset, bake_volume
 from ..batch import run_batch
 from .timing import best_of
 
-__all__ = ["run_batch_bench", "print_batch", "heightfield_text", "weave_text", "toml_text"]
+__all__ = ["run_batch_bench", "print_batch", "heightfield_text", "weave_text", "knit_volume_text", "toml_text"]
 
 
 def toml_text(name: str, tables: dict) -> str:
@@ -64,6 +69,18 @@ def weave_text(name: str, radius: float, btf_lights: int = 16) -> str:
     })
 
 
+def knit_volume_text(name: str, resolution: int = 128, layers: int = 8) -> str:
+    """A fibre-level jersey (2 plies × 12 fibres): ``[volume]`` of 32 from 128 shadow directions, scattering (TOML)."""
+    return toml_text(name, {
+        "knit": {"stitch": "jersey", "stitch_width": 1.0, "stitch_height": 0.8, "loop_depth": 0.3,
+                 "yarn_radius": 0.12, "rows": 2, "leg_material": 0, "loop_material": 0},
+        "yarn": {"plies": 2, "ply_twist": 4.0, "fibres_per_ply": 12, "fibre_twist": 6.0},
+        "volume": {"resolution": [resolution, resolution], "layers": layers, "shadow_directions": 32,
+                   "shadow_rays": 128, "scatter": True, "scatter_rays": 16, "scatter_bounces": 2},
+        "materials": [{"name": "wool", "albedo": [0.5, 0.08, 0.07]}],
+    })
+
+
 def write_presets(folder: Path) -> list:
     """The 8 benchmark presets in ``folder``; returns their paths."""
     paths = []
@@ -74,6 +91,19 @@ def write_presets(folder: Path) -> list:
             p.write_text(text)
             paths.append(p)
     return paths
+
+
+def batched(folder: Path, paths, workers: int, name: str, **kw):
+    """A function that runs ``run_batch`` of ``paths`` into ``folder/name`` afresh (and fails on a failed preset)."""
+    def go():
+        out = folder / name
+        shutil.rmtree(out, ignore_errors=True)
+        done = run_batch(paths, out, workers=workers, **kw)
+        bad = [o for o in done if o.status != "baked"]
+        if bad:
+            raise RuntimeError(f"benchmark preset failed: {bad[0].preset}: {bad[0].error}")
+        return done
+    return go
 
 
 def run_batch_bench(repeat: int = 1) -> dict:
@@ -89,23 +119,17 @@ def run_batch_bench(repeat: int = 1) -> dict:
             for p in presets:
                 bake_preset(p, out / f"{p.stem}.loom")
 
-        def batched(paths, workers, name):
-            def go():
-                out = folder / name
-                shutil.rmtree(out, ignore_errors=True)
-                done = run_batch(paths, out, workers=workers)
-                bad = [o for o in done if o.status != "baked"]
-                if bad:
-                    raise RuntimeError(f"benchmark preset failed: {bad[0].preset}: {bad[0].error}")
-                return done
-            return go
-
         t_seq, _ = best_of(sequential, repeat)
-        t_batch, outcomes = best_of(batched(presets, 2, "batch"), repeat)
+        t_batch, outcomes = best_of(batched(folder, presets, 2, "batch"), repeat)
         btf = folder / "btf.toml"
         btf.write_text(weave_text("btf", 0.12, btf_lights=64))
-        t_one, _ = best_of(batched([btf], 1, "btf1"), repeat)
-        t_two, _ = best_of(batched([btf], 2, "btf2"), repeat)
+        t_one, _ = best_of(batched(folder, [btf], 1, "btf1"), repeat)
+        t_two, _ = best_of(batched(folder, [btf], 2, "btf2"), repeat)
+        knit = folder / "knit.toml"
+        knit.write_text(knit_volume_text("knit"))
+        t_vol_local, _ = best_of(lambda: bake_volume(knit, folder / "knit-local.loom", force=True), repeat)
+        t_vol_one, vol_out = best_of(batched(folder, [knit], 1, "vol1", volume_only=True), repeat)
+        t_vol_two, _ = best_of(batched(folder, [knit], 2, "vol2", volume_only=True), repeat)
     return {
         "cpus": os.cpu_count(),
         "presets": len(presets),
@@ -117,6 +141,11 @@ def run_batch_bench(repeat: int = 1) -> dict:
         "btf_1_worker_s": t_one,
         "btf_2_workers_s": t_two,
         "btf_speedup": t_one / t_two,
+        "volume_blocks": vol_out[0].blocks,
+        "volume_local_s": t_vol_local,
+        "volume_1_worker_s": t_vol_one,
+        "volume_2_workers_s": t_vol_two,
+        "volume_speedup": t_vol_one / t_vol_two,
     }
 
 
@@ -127,3 +156,6 @@ def print_batch(r: dict) -> None:
           f"2 workers {r['batch_2_workers_s']:.1f} s, ratio {r['batch_speedup']:.2f}x")
     print(f"  one BTF (64 lights, {r['btf_blocks']} light blocks): 1 worker {r['btf_1_worker_s']:.1f} s, "
           f"2 workers {r['btf_2_workers_s']:.1f} s, speed-up {r['btf_speedup']:.2f}x")
+    print(f"  one knit volume (128x128x8 with scattering, {r['volume_blocks']} blocks): "
+          f"in-process {r['volume_local_s']:.1f} s, 1 worker {r['volume_1_worker_s']:.1f} s, 2 workers {r['volume_2_workers_s']:.1f} s, "
+          f"speed-up {r['volume_speedup']:.2f}x")

@@ -2,7 +2,8 @@
 
 :func:`build` turns a knit (or weave) tile into a :class:`Volume`; the
 steps are :func:`voxelize` (strands → level-0 sums), :func:`mip_levels`,
-:func:`shadow_fractions` and :func:`scatter_factors`. Charts are read by
+:func:`shadow_fractions` and :func:`scatter_factors`, run in the parts of
+:mod:`.parts` (voxel slabs, shadow blocks: a batch bake's tasks). Charts are read by
 :func:`read_chart`. The ``[volume]`` preset table is :class:`VolumeSettings`;
 :class:`~.job.VolumeJob` is a bake stage's picklable input. :func:`shade` is
 the CPU twin of the Knit Volume material (module ``precompute.volume.shade``:

@@ -1,4 +1,4 @@
-"""Building a knit volume from a tile (thesis 9.2.1 and 9.3): voxelize, mip levels, shadows, scattering."""
+"""Building a knit volume from a tile (thesis 9.2.1 and 9.3): voxelize, mips, shadows, scattering (:mod:`.parts`)."""
 
 from __future__ import annotations
 
@@ -8,14 +8,14 @@ import numpy as np
 
 from ..core.errors import InputError
 from ..core.progress import scaled
-from .mips import coarser_shape, mip_levels
+from .mips import coarser_shape
 from .model import Chart, Volume
-from .scatter import scatter_factors
+from .parts import (SLAB_ROWS, assemble, grid_of, lit, scatter_block, scatter_spans, shadow_block, shadow_spans,
+                    slab_spans, spans, stack_slabs, strands_of, voxel_slab)
 from .settings import VolumeSettings
-from .shadows import shadow_directions, shadow_fractions
-from .voxelize import grid_bounds, segments_of, sums_to_level, voxelize
+from .shadows import shadow_directions
 
-__all__ = ["build", "volume_levels", "level_shapes", "estimate_volume_memory"]
+__all__ = ["build", "check_chart", "volume_levels", "level_shapes", "estimate_volume_memory"]
 
 
 def level_shapes(shape) -> list:
@@ -51,9 +51,7 @@ def estimate_volume_memory(settings: VolumeSettings, n_materials: int = 1) -> in
 def volume_levels(tile, shape, progress=None) -> tuple:
     """Voxelize a tile's strands into a grid of ``shape`` (Z,Y,X) and build every mip level (no shadows yet).
 
-    The opacity of a level-0 voxel is that of one step of its z size through
-    a medium of extinction σ = Σ (π/2) r ℓ / V (the mean projected fibre
-    area per volume): ``1 − exp(−σ dz)``.
+    The slabs of :func:`~.parts.slab_spans`, stacked (:func:`~.parts.grid_of`).
 
     Returns
     -------
@@ -63,21 +61,22 @@ def volume_levels(tile, shape, progress=None) -> tuple:
         Level 0's sums.
     levels : tuple of VolumeLevel
     """
-    seg = segments_of(tile)
-    bounds = grid_bounds(seg, tile.period)
-    n_mat = max(len(tile.material_names), int(seg.material.max()) + 1)
-    sums = voxelize(seg, bounds, shape, n_materials=n_mat, progress=scaled(progress, 0.0, 0.75))
-    size = bounds[1] - bounds[0]
-    z_n, y_n, x_n = shape
-    cell = size / np.array([x_n, y_n, z_n], dtype=np.float64)
-    sigma = sums.area / float(np.prod(cell))
-    level0 = sums_to_level(sums, -np.expm1(-sigma * cell[2]), cell[2])
-    return seg, bounds, sums, mip_levels(level0, sums, float(size[2]), progress=scaled(progress, 0.75, 1.0))
+    strands = strands_of(tile)
+    runs = spans(int(shape[1]), SLAB_ROWS)
+    slabs = [voxel_slab(strands, shape, r, scaled(progress, 0.75 * i / len(runs), 0.75 * (i + 1) / len(runs)))
+             for i, r in enumerate(runs)]
+    grid = grid_of(strands, shape, slabs, progress=scaled(progress, 0.75, 1.0))
+    return strands.segments, strands.bounds, stack_slabs(slabs), grid.levels
 
 
 def build(tile, settings: VolumeSettings = None, *, chart: Chart = None, albedo: float = 0.5,
           seed: int = 0, progress=None) -> Volume:
     """The knit volume of a weave or knit tile, every mip level with its shadow fractions.
+
+    The build runs the parts of :mod:`.parts` one after the other — voxel
+    slabs, the grid and its mips, shadow blocks, the lit grid, the layer
+    blocks of each scattering order — exactly as a batch bake runs them as
+    tasks.
 
     Parameters
     ----------
@@ -104,49 +103,51 @@ def build(tile, settings: VolumeSettings = None, *, chart: Chart = None, albedo:
         A tile without strands, a chart for a tile that is not a knit.
     """
     settings = settings or VolumeSettings()
-    if chart is not None and tile.kind != "knit":
-        raise InputError(f"a stitch chart needs a knit tile; {tile.name!r} is a {tile.kind}")
+    check_chart(tile, chart)
+    shape = settings.shape
     times = {}
     t0 = time.perf_counter()
-    shapes = level_shapes(settings.shape)
-    seg, bounds, sums, levels = volume_levels(tile, settings.shape, progress=scaled(progress, 0.0, 0.2))
-    z_n, y_n, x_n = settings.shape
+    strands = strands_of(tile)
+    runs = slab_spans(settings)
+    slabs = [voxel_slab(strands, shape, r, scaled(progress, 0.15 * i / len(runs), 0.15 * (i + 1) / len(runs)))
+             for i, r in enumerate(runs)]
+    grid = grid_of(strands, shape, slabs, progress=scaled(progress, 0.15, 0.2))
     times["voxelize"] = time.perf_counter() - t0
     t1 = time.perf_counter()
-    directions = shadow_directions(settings.shadow_directions)
-    work = np.array([np.prod(s) for s in shapes], dtype=np.float64)
-    share = np.concatenate([[0.0], np.cumsum(work) / work.sum()])
     top = 0.6 if settings.scatter else 1.0
-    with_shadows = []
-    for k, lv in enumerate(levels):
-        p = scaled(progress, 0.2 + (top - 0.2) * share[k], 0.2 + (top - 0.2) * share[k + 1])
-        with_shadows.append(lv.with_(shadow=shadow_fractions(lv, bounds, directions, settings.shadow_rays, p)))
+    runs = shadow_spans(settings)
+    blocks = [shadow_block(grid, settings.shadow_rays, r,
+                           scaled(progress, 0.2 + (top - 0.2) * i / len(runs), 0.2 + (top - 0.2) * (i + 1) / len(runs)))
+              for i, r in enumerate(runs)]
+    directions = shadow_directions(settings.shadow_directions)
+    grid = lit(grid, directions, settings.shadow_rays, blocks)
     times["shadows"] = time.perf_counter() - t1
-    levels = tuple(with_shadows)
+    orders = []
     if settings.scatter:
         t2 = time.perf_counter()
-        out = []
-        for k, lv in enumerate(levels):
-            p = scaled(progress, top + (1 - top) * share[k], top + (1 - top) * share[k + 1])
-            out.append(lv.with_(scatter=scatter_factors(lv, bounds, directions, albedo=albedo,
-                                                        rays=settings.scatter_rays, bounces=settings.scatter_bounces,
-                                                        diffuse=settings.diffuse, seed=seed + k, progress=p)))
-        levels = tuple(out)
+        runs = scatter_spans(settings)
+        steps = settings.scatter_bounces * len(runs)
+        for b in range(settings.scatter_bounces):
+            previous = orders[-1] if orders else ()
+            orders.append([scatter_block(grid, settings, directions, b, r, previous, albedo=albedo, seed=seed,
+                                         progress=scaled(progress, top + (1 - top) * (b * len(runs) + i) / steps,
+                                                         top + (1 - top) * (b * len(runs) + i + 1) / steps))
+                           for i, r in enumerate(runs)])
         times["scatter"] = time.perf_counter() - t2
-    total_length = float(sums.length.sum())
-    radius = float(np.sum(seg.radius * seg.lengths) / max(np.sum(seg.lengths), 1e-300))
-    stitches = (1, 1)
-    layout = tile.params.get("layout") if tile.kind == "knit" else None
-    if layout:
-        stitches = (len(layout[0]), len(layout))
-    params = {"size": [x_n, y_n, z_n], "shadow_directions": settings.shadow_directions,
-              "shadow_rays": settings.shadow_rays, "scatter": bool(settings.scatter),
-              "scatter_rays": settings.scatter_rays if settings.scatter else 0,
-              "scatter_bounces": settings.scatter_bounces if settings.scatter else 0,
-              "diffuse": settings.diffuse, "albedo": float(albedo), "seed": int(seed),
-              "fibre_length": total_length, "segments": int(len(seg.start)), "tile_kind": tile.kind,
-              "timings": {k: round(v, 4) for k, v in times.items()}}
+    vol = assemble(tile, settings, grid, directions, scatter=orders, chart=chart, albedo=albedo, seed=seed,
+                   timings=times)
     if progress is not None:
-        progress(1.0, f"volume {x_n}×{y_n}×{z_n}, {len(levels)} levels")
-    return Volume(levels=levels, bounds=bounds, directions=directions, fibre_radius=radius,
-                  material_names=tile.material_names, chart=chart, stitches=stitches, parameters=params)
+        z_n, y_n, x_n = shape
+        progress(1.0, f"volume {x_n}×{y_n}×{z_n}, {len(vol.levels)} levels")
+    return vol
+
+
+def check_chart(tile, chart) -> None:
+    """Refuse a stitch chart for a tile that is not a knit.
+
+    Raises
+    ------
+    InputError
+    """
+    if chart is not None and tile.kind != "knit":
+        raise InputError(f"a stitch chart needs a knit tile; {tile.name!r} is a {tile.kind}")

@@ -33,7 +33,7 @@ from .model import VolumeLevel
 from .shadows import MAX_DEPTH, ray_path, shadow_directions
 
 __all__ = ["SCATTER_PERIODS", "CUTOFF", "diffuse_term", "mean_diffuse", "random_rotation", "gather",
-           "scatter_factors"]
+           "scatter_factors", "scatter_order"]
 
 #: Periods (x plus y) a scattering ray is followed across at most.
 SCATTER_PERIODS = 1.0
@@ -81,7 +81,7 @@ def random_rotation(seed: int) -> np.ndarray:
     return q
 
 
-def gather(level: VolumeLevel, bounds, source: np.ndarray, rays: np.ndarray) -> np.ndarray:
+def gather(level: VolumeLevel, bounds, source: np.ndarray, rays: np.ndarray, layers=None) -> np.ndarray:
     """The light arriving at every voxel from ``source`` re-emitted uniformly by the voxels its rays cross.
 
     Parameters
@@ -92,10 +92,16 @@ def gather(level: VolumeLevel, bounds, source: np.ndarray, rays: np.ndarray) -> 
         Re-emitted fraction per voxel (before the interception 1 − exp(−σℓ)).
     rays : (R,3) float
         Unit directions, each weighted 1/R.
+    layers : (int, int), optional
+        Only the light arriving in layers ``[lo, hi)`` (default: all). A
+        layer's rays and their sums do not depend on the other layers'
+        (the source is read everywhere), so the layers of a block are the
+        whole gather's bit for bit.
 
     Returns
     -------
     (Z,Y,X,S) float32
+        (hi − lo, Y, X, S) with ``layers``.
 
     Notes
     -----
@@ -112,16 +118,21 @@ def gather(level: VolumeLevel, bounds, source: np.ndarray, rays: np.ndarray) -> 
     cell = size / np.array([x_n, y_n, z_n], np.float64)
     sigma = np.minimum(level.extinction, MAX_DEPTH / cell[2]).astype(np.float32)
     q = np.asarray(source, np.float32)
+    k_lo, k_hi = (0, z_n) if layers is None else (int(layers[0]), int(layers[1]))
+    if not 0 <= k_lo <= k_hi <= z_n:
+        raise InputError(f"scattering layers {k_lo}..{k_hi} are not inside the level's 0..{z_n}")
+    if k_hi == k_lo:  # a block that takes none of this (coarse) level's layers
+        return np.zeros((0,) + q.shape[1:], np.float32)
     sig2 = np.tile(sigma, (1, 2, 2))  # (Z, 2Y, 2X): any periodic shift of a layer is a view
     q2 = np.tile(q, (1, 2, 2, 1))
-    out = np.zeros(q.shape, np.float32)
+    out = np.zeros((k_hi - k_lo,) + q.shape[1:], np.float32)
     for om in np.asarray(rays, np.float64):
         off, ell = ray_path(om, shape, cell, size[:2], SCATTER_PERIODS)
         ell = ell.astype(np.float32)
         tmp = np.empty(q.shape[1:], np.float32)
-        for k in range(z_n):
+        for k in range(k_lo, k_hi):
             t_acc = np.ones((y_n, x_n), np.float32)
-            acc = out[k]
+            acc = out[k - k_lo]
             for (dk, dj, di), length in zip(off, ell):
                 kk = k + dk
                 if kk < 0 or kk >= z_n:
@@ -137,7 +148,8 @@ def gather(level: VolumeLevel, bounds, source: np.ndarray, rays: np.ndarray) -> 
 
 
 def scatter_factors(level: VolumeLevel, bounds, directions, *, albedo: float = 0.5, rays: int = 16,
-                    bounces: int = 2, diffuse: str = "banks", seed: int = 0, progress=None) -> np.ndarray:
+                    bounces: int = 2, diffuse: str = "banks", seed: int = 0, columns=None,
+                    progress=None) -> np.ndarray:
     """Shadowed and in-scattered light per voxel and shadow direction (module notes).
 
     Parameters
@@ -155,25 +167,68 @@ def scatter_factors(level: VolumeLevel, bounds, directions, *, albedo: float = 0
         Scattering orders added.
     diffuse : {"banks", "squared"}
     seed : int
+    columns : (int, int), optional
+        Only the shadow directions ``[lo, hi)`` (default: all). The pass is
+        linear in each direction's light and its arithmetic element-wise
+        across directions, so a block of columns is the whole pass's columns
+        bit for bit (:mod:`.parts` splits the scattering there).
     progress : callable, optional
 
     Returns
     -------
-    (Z,Y,X,S) float32, >= the shadow fractions
+    (Z,Y,X,S) float32, >= the shadow fractions (S = hi − lo with ``columns``)
     """
     if level.shadow is None:
         raise InputError("the scattering pass needs the level's shadow fractions first")
     if not 0.0 <= albedo <= 1.0:
         raise InputError(f"scattering albedo must be in [0, 1], got {albedo!r}")
-    e = level.shadow.astype(np.float32)
+    lo, hi = (0, level.shadow.shape[-1]) if columns is None else (int(columns[0]), int(columns[1]))
+    if not 0 <= lo < hi <= level.shadow.shape[-1]:
+        raise InputError(f"scattering columns {lo}..{hi} are not inside the {level.shadow.shape[-1]} directions")
+    e = level.shadow[..., lo:hi].astype(np.float32)
     total = e.copy()
-    d = diffuse_term(level.direction, np.asarray(directions, np.float64), diffuse).astype(np.float32)  # (Z,Y,X,S)
-    d_mean = mean_diffuse(diffuse)
     for b in range(bounces):
-        traced = shadow_directions(rays) @ random_rotation(seed * 131 + b).T
-        source = albedo * (d if b == 0 else d_mean) * e
-        e = gather(level, bounds, source, traced)
+        e = scatter_order(level, bounds, directions, e, b, albedo=albedo, rays=rays, diffuse=diffuse, seed=seed,
+                          columns=(lo, hi))
         total += e
         if progress is not None:
             progress((b + 1) / bounces, f"scattering order {b + 1} of {bounces}")
     return total
+
+
+def scatter_order(level: VolumeLevel, bounds, directions, light: np.ndarray, order: int, *, albedo: float = 0.5,
+                  rays: int = 16, diffuse: str = "banks", seed: int = 0, columns=None, layers=None) -> np.ndarray:
+    """E^{b+1}: the light of scattering order ``order + 1`` from E^b = ``light`` (one step of :func:`scatter_factors`).
+
+    Parameters
+    ----------
+    level : VolumeLevel
+    bounds : (2,3) float
+    directions : (S,3) float
+        All shadow directions d_s.
+    light : (Z,Y,X,C) float32
+        E^b of the columns ``columns`` (E⁰: the shadow fractions).
+    order : int
+        b (0: the first order, weighted by D(g, d_s); later ones by D's mean).
+    albedo, rays, diffuse, seed
+        As for :func:`scatter_factors`.
+    columns : (int, int), optional
+        The shadow directions ``light`` holds (default: all).
+    layers : (int, int), optional
+        Only the layers ``[lo, hi)`` of the result (:func:`gather`).
+
+    Returns
+    -------
+    (Z,Y,X,C) float32
+        (hi − lo, Y, X, C) with ``layers``.
+    """
+    if not 0.0 <= albedo <= 1.0:
+        raise InputError(f"scattering albedo must be in [0, 1], got {albedo!r}")
+    lo, hi = (0, len(directions)) if columns is None else (int(columns[0]), int(columns[1]))
+    if order == 0:  # D of the whole set, then the columns: the same values however they are cut
+        weight = diffuse_term(level.direction, np.asarray(directions, np.float64), diffuse)[..., lo:hi]
+        weight = weight.astype(np.float32)
+    else:
+        weight = mean_diffuse(diffuse)
+    traced = shadow_directions(rays) @ random_rotation(seed * 131 + order).T
+    return gather(level, bounds, albedo * weight * light, traced, layers)

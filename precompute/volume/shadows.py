@@ -33,7 +33,7 @@ from ..directions import make as make_directions
 from .model import VolumeLevel
 
 __all__ = ["REENTRY_PERIODS", "shadow_directions", "shadow_weights", "ray_path", "ray_kernels", "transmittance",
-           "shadow_fractions"]
+           "transmittance_rows", "fractions_from_rows", "shadow_fractions"]
 
 #: Periods (x plus y) a ray is followed across at most: at most 50 re-entries.
 REENTRY_PERIODS = 48
@@ -144,8 +144,13 @@ def _optical_depth_up(sigma_hat: np.ndarray, kernels: np.ndarray, shape) -> np.n
 _BATCH_VOXELS = 1 << 19
 
 
-def _transmittance_rows(level: VolumeLevel, bounds, traced, progress=None) -> np.ndarray:
-    """(R,Z,Y,X) float32 transmittances, direction-major (see :func:`transmittance`)."""
+def transmittance_rows(level: VolumeLevel, bounds, traced, progress=None) -> np.ndarray:
+    """(R,Z,Y,X) float32 transmittances, direction-major (see :func:`transmittance`).
+
+    Each direction's rows depend on that direction alone (its own kernels,
+    element-wise products of the spectra): a block of the traced set gives
+    the rows the whole set gives for it (:mod:`.parts` splits shadows there).
+    """
     shape = level.shape
     z_n, y_n, x_n = shape
     b = np.asarray(bounds, np.float64)
@@ -188,7 +193,7 @@ def transmittance(level: VolumeLevel, bounds, traced, progress=None) -> np.ndarr
     -------
     (Z,Y,X,R) float32 in [0, 1]
     """
-    return np.moveaxis(_transmittance_rows(level, bounds, traced, progress), 0, -1)
+    return np.moveaxis(transmittance_rows(level, bounds, traced, progress), 0, -1)
 
 
 def shadow_fractions(level: VolumeLevel, bounds, directions, rays: int = 128, progress=None,
@@ -213,12 +218,33 @@ def shadow_fractions(level: VolumeLevel, bounds, directions, rays: int = 128, pr
     """
     traced = shadow_directions(rays)
     if traced_transmittance is None:
-        rows = _transmittance_rows(level, bounds, traced, progress).reshape(len(traced), -1)
+        rows = transmittance_rows(level, bounds, traced, progress)
     else:
-        rows = np.moveaxis(np.asarray(traced_transmittance, np.float32), -1, 0).reshape(len(traced), -1)
+        rows = np.moveaxis(np.asarray(traced_transmittance, np.float32), -1, 0)
+    return fractions_from_rows(rows, directions, traced)
+
+
+def fractions_from_rows(rows: np.ndarray, directions, traced) -> np.ndarray:
+    """Shadow fractions from the transmittances of the traced directions (the weighted means of 9.3.1).
+
+    Parameters
+    ----------
+    rows : (R,Z,Y,X) float32
+        :func:`transmittance_rows` of ``traced``.
+    directions : (S,3) float
+        The stored directions d_s.
+    traced : (R,3) float
+
+    Returns
+    -------
+    (Z,Y,X,S) float32 in [0, 1]
+    """
+    rows = np.asarray(rows, np.float32)
+    shape = rows.shape[1:]
+    rows = rows.reshape(len(rows), -1)
     w = shadow_weights(directions, traced)  # (S,R), rows summing to 1
     out = np.empty((rows.shape[1], len(w)), np.float32)
     step = 1 << 14
     for a in range(0, rows.shape[1], step):  # in float64: a fully lit voxel comes out exactly 1
         out[a:a + step] = np.clip(w @ rows[:, a:a + step].astype(np.float64), 0.0, 1.0).T
-    return out.reshape(level.shape + (len(w),))
+    return out.reshape(shape + (len(w),))

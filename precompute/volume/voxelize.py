@@ -179,6 +179,16 @@ def grid_bounds(segments: Segments, period) -> np.ndarray:
     return np.array([[0.0, 0.0, lo], [px, py, hi]])
 
 
+def _reaches_rows(ya: np.ndarray, yb: np.ndarray, y_n: int, lo: int, hi: int) -> np.ndarray:
+    """(N,) bool: whether a segment from grid y ``ya`` to ``yb`` crosses a row ``lo <= j < hi`` (mod ``y_n``)."""
+    first = np.floor(np.minimum(ya, yb)).astype(np.int64)
+    last = np.floor(np.maximum(ya, yb)).astype(np.int64)
+    # the first row at or after the segment's first one that lies in the slab (mod y_n)
+    start = first % y_n
+    ahead = np.where(start < lo, lo - start, np.where(start < hi, 0, lo + y_n - start))
+    return first + ahead <= last
+
+
 def _pieces(a: np.ndarray, b: np.ndarray):
     """Cut segments (grid coordinates) at integer planes: (segment index, t0, t1) of every piece."""
     n = len(a)
@@ -203,8 +213,17 @@ def _pieces(a: np.ndarray, b: np.ndarray):
     return seg[:-1][same], t[:-1][same], t[1:][same]
 
 
-def voxelize(segments: Segments, bounds, shape, *, n_materials: int = None, progress=None) -> VoxelSums:
+def voxelize(segments: Segments, bounds, shape, *, n_materials: int = None, rows=None,
+             progress=None) -> VoxelSums:
     """Sum the segments into a periodic grid, cutting them exactly at voxel faces.
+
+    ``rows`` = (lo, hi) sums only the slab of grid rows ``lo <= j < hi``
+    (a y range, after the periodic wrap): a slab takes, from each chunk of
+    segments, those whose y range reaches one of its rows (strands from
+    across the period border included) and keeps their pieces in its rows.
+    Every piece is cut exactly as in the whole grid and a voxel sums its
+    pieces in the same order, so the slabs of a grid, stacked along y, are
+    the whole grid's sums bit for bit (:mod:`.parts`).
 
     Parameters
     ----------
@@ -215,12 +234,15 @@ def voxelize(segments: Segments, bounds, shape, *, n_materials: int = None, prog
         (Z, Y, X) voxels, each >= 1.
     n_materials : int, optional
         M (default: the largest material id + 1).
+    rows : (int, int), optional
+        The slab ``[lo, hi)`` of grid rows (y) to sum (default: all).
     progress : callable, optional
         ``(fraction, message)``.
 
     Returns
     -------
     VoxelSums
+        (Z, hi − lo, X) voxels (the slab's rows).
     """
     z_n, y_n, x_n = (int(v) for v in shape)
     if min(z_n, y_n, x_n) < 1:
@@ -230,7 +252,11 @@ def voxelize(segments: Segments, bounds, shape, *, n_materials: int = None, prog
     b = np.asarray(bounds, dtype=np.float64)
     cell = (b[1] - b[0]) / np.array([x_n, y_n, z_n], dtype=np.float64)
     m_n = int(n_materials if n_materials is not None else segments.material.max() + 1)
-    nvox = x_n * y_n * z_n
+    r_lo, r_hi = (0, y_n) if rows is None else (int(rows[0]), int(rows[1]))
+    if not 0 <= r_lo < r_hi <= y_n:
+        raise InputError(f"voxel slab rows {r_lo}..{r_hi} are not inside the grid's 0..{y_n}")
+    s_n = r_hi - r_lo
+    nvox = x_n * s_n * z_n
     tensor = np.zeros((6, nvox))
     length = np.zeros(nvox)
     area = np.zeros(nvox)
@@ -240,15 +266,21 @@ def voxelize(segments: Segments, bounds, shape, *, n_materials: int = None, prog
     seg_len = segments.lengths
     keep = np.flatnonzero(seg_len > 0)
     for c0 in range(0, len(keep), _CHUNK):
-        idx = keep[c0:c0 + _CHUNK]
+        idx = keep[c0:c0 + _CHUNK]  # chunks of the whole grid: a slab sums its pieces in the same groups
         a = (segments.start[idx] - b[0]) / cell
         e = (segments.end[idx] - b[0]) / cell
+        if s_n < y_n:
+            near = _reaches_rows(a[:, 1], e[:, 1], y_n, r_lo, r_hi)
+            idx, a, e = idx[near], a[near], e[near]
         seg, t0, t1 = _pieces(a, e)
         mid = a[seg] + (0.5 * (t0 + t1))[:, None] * (e[seg] - a[seg])
         i = np.floor(mid[:, 0]).astype(np.int64) % x_n
-        j = np.floor(mid[:, 1]).astype(np.int64) % y_n
+        j = np.floor(mid[:, 1]).astype(np.int64) % y_n - r_lo
         k = np.clip(np.floor(mid[:, 2]).astype(np.int64), 0, z_n - 1)
-        flat = (k * y_n + j) * x_n + i
+        inside = (j >= 0) & (j < s_n)
+        if s_n < y_n:
+            seg, t0, t1, i, j, k = seg[inside], t0[inside], t1[inside], i[inside], j[inside], k[inside]
+        flat = (k * s_n + j) * x_n + i
         src = idx[seg]
         ell = (t1 - t0) * seg_len[src]
         u = (segments.end[src] - segments.start[src]) / seg_len[src][:, None]
@@ -259,8 +291,9 @@ def voxelize(segments: Segments, bounds, shape, *, n_materials: int = None, prog
         mat += np.bincount(flat * m_n + segments.material[src], ell, minlength=nvox * m_n)
         role += np.bincount(flat * 2 + segments.role[src], ell, minlength=nvox * 2)
         if progress is not None:
-            progress(min(1.0, (c0 + len(idx)) / max(1, len(keep))), f"voxelized {c0 + len(idx)} of {total} segments")
-    shp = (z_n, y_n, x_n)
+            done = min(len(keep), c0 + _CHUNK)
+            progress(done / max(1, len(keep)), f"voxelized {done} of {total} segments")
+    shp = (z_n, s_n, x_n)
     return VoxelSums(tensor=np.moveaxis(tensor.reshape((6,) + shp), 0, -1), length=length.reshape(shp),
                      area=area.reshape(shp), material_length=mat.reshape(shp + (m_n,)),
                      role_length=role.reshape(shp + (2,)))

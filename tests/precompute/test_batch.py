@@ -6,12 +6,13 @@ import numpy as np
 import pytest
 
 from precompute import bake, directions, visibility
+from precompute.bake.volume import bake_volume
 from precompute.batch import plan as planmod
 from precompute.batch import merge, tasks
-from precompute.batch.plan import DEPENDS, LIGHT_BLOCK, Block, spans
+from precompute.batch.plan import DEPENDS, LIGHT_BLOCK, Block, inputs_of, spans
 from precompute.core.errors import InputError
 from precompute.measure.meshgonio import MeshGonio
-from tests.precompute.batch_helpers import differences, heightfield_preset, mesh_preset
+from tests.precompute.batch_helpers import differences, heightfield_preset, knit_volume_preset, mesh_preset
 
 
 def run_in_process(plan, order=None):
@@ -21,9 +22,9 @@ def run_in_process(plan, order=None):
         blocks.sort(key=lambda b: order.index(b.name))
     results = {}
     for b in blocks:
-        spec = tasks.TaskSpec(plan.preset, plan.digest, b)
+        spec = tasks.TaskSpec(plan.preset, plan.digest, b, volume_only=plan.kind == "volume")
         if b.kind in DEPENDS:
-            merged = [results[v.name] for v in plan.of_kind(DEPENDS[b.kind])]
+            merged = [results[v.name] for v in inputs_of(plan, b)]
             results[b.name] = tasks.run_block(spec, *merged)
         else:
             results[b.name] = tasks.run_block(spec)
@@ -106,3 +107,58 @@ def test_an_svbrdf_split_into_acquisition_light_blocks_is_byte_identical(tmp_pat
     merged = merge.write_preset(plan, results, force=False)
     local = bake.bake_preset(preset, tmp_path / "sv.loom")
     assert differences(merged, local) == [], (merged, local)
+
+
+VOLUME_BLOCKS = ["volume_slab-000", "volume_slab-001", "volume_grid-000", "volume_shadow-000", "volume_shadow-001",
+                 "volume_lit-000"] + [f"volume_scatter-{i:03d}" for i in range(4)]
+
+
+def test_a_knit_volume_splits_into_slabs_and_shadow_blocks(tmp_path):
+    plan = planmod.plan_preset(knit_volume_preset(tmp_path), tmp_path)
+    assert [b.name for b in plan.blocks] == ["brdf-000", "btf-000"] + VOLUME_BLOCKS + ["surface-000"]
+    assert [(b.lo, b.hi) for b in plan.of_kind("volume_slab")] == [(0, 32), (32, 40)]
+    assert [(b.lo, b.hi) for b in plan.of_kind("volume_shadow")] == [(0, 16), (16, 20)]
+    alone = planmod.plan_preset(knit_volume_preset(tmp_path, bake_volume=False, scatter=False), tmp_path,
+                                volume_only=True)
+    assert alone.kind == "volume" and [b.name for b in alone.blocks] == VOLUME_BLOCKS[:6]
+    # 3 layers in blocks of 2, two scattering orders; order 1 takes the lit grid and all of order 0
+    sc = plan.of_kind("volume_scatter")
+    assert [(b.lo, b.hi, b.order) for b in sc] == [(0, 2, 0), (2, 3, 0), (0, 2, 1), (2, 3, 1)]
+    assert inputs_of(plan, sc[0]) == plan.of_kind("volume_lit")
+    assert inputs_of(plan, sc[3]) == plan.of_kind("volume_lit") + sc[:2]
+    assert [b.kind for b in inputs_of(plan, plan.of_kind("volume_lit")[0])] == ["volume_grid"] + ["volume_shadow"] * 2
+    with pytest.raises(InputError, match="needs a knit"):
+        planmod.plan_preset(heightfield_preset(tmp_path), tmp_path, volume_only=True)
+
+
+def reversed_volume_order(plan):
+    """Block names with the blocks of each kind (and scattering order) in reverse, still after those they take."""
+    out = []
+    for kind in planmod.KINDS:
+        for order in sorted({b.order for b in plan.of_kind(kind)}):
+            out += [b.name for b in reversed(plan.of_kind(kind)) if b.order == order]
+    return out
+
+
+@pytest.mark.parametrize("volume_only", [False, True], ids=["bake-volume-true", "volume-command"])
+def test_a_merged_knit_volume_is_byte_identical_to_the_local_bake(tmp_path, volume_only):
+    preset = knit_volume_preset(tmp_path, bake_volume=not volume_only)
+    (tmp_path / "batch").mkdir()
+    plan = planmod.plan_preset(preset, tmp_path / "batch", volume_only=volume_only)
+    results = run_in_process(plan, order=reversed_volume_order(plan))
+    merged = merge.write_preset(plan, results, force=False)
+    local = tmp_path / "bk.loom"
+    local = bake_volume(preset, local) if volume_only else bake.bake_preset(preset, local)
+    assert differences(merged, local) == [], (merged, local)
+    assert any(p.name.startswith("volume_0_scatter") for p in merged.iterdir())
+    if volume_only:  # the volume command's bundle: the volume and the materials alone
+        assert "brdf" not in merged.joinpath("bundle.json").read_text()
+
+
+def test_volume_blocks_of_a_changed_preset_are_refused(tmp_path):
+    preset = knit_volume_preset(tmp_path, name="vchanging", bake_volume=False)
+    plan = planmod.plan_preset(preset, tmp_path, volume_only=True)
+    preset.write_text(preset.read_text().replace("layers = 3", "layers = 2"))
+    tasks.volume_alone.cache_clear()
+    with pytest.raises(InputError, match="changed since the batch was planned"):
+        tasks.run_block(tasks.TaskSpec(plan.preset, plan.digest, plan.blocks[0], volume_only=True))

@@ -26,7 +26,9 @@ from precompute.core.errors import InputError  # noqa: E402
 from precompute.batch import WORK_DIR, plan_preset, run_batch  # noqa: E402
 from precompute.batch import run as runmod  # noqa: E402
 from precompute.batch import tasks  # noqa: E402
-from tests.precompute.batch_helpers import differences, heightfield_preset, mesh_preset  # noqa: E402
+from precompute.bake.volume import bake_volume  # noqa: E402
+from tests.precompute.batch_helpers import (differences, heightfield_preset, knit_volume_preset,  # noqa: E402
+                                            mesh_preset)
 
 REPO = Path(__file__).resolve().parents[2]
 TIMEOUT = 240
@@ -87,6 +89,27 @@ def test_resume_skips_finished_bundles_and_reuses_finished_blocks(tmp_path):
     assert plain[0].status == "failed" and "exists" in plain[0].error
 
 
+def test_knit_volumes_alone_on_two_workers_resume_their_blocks_and_report_a_preset_without_strands(tmp_path):
+    kp, hp = knit_volume_preset(tmp_path, bake_volume=False), heightfield_preset(tmp_path, directions=8)
+    out_dir = tmp_path / "out"
+    out_dir.mkdir()
+    plan = plan_preset(kp, out_dir, volume_only=True)
+    kept = plan.of_kind("volume_slab")  # a stopped run left the slabs
+    for b in kept:
+        runmod.save_block(runmod.work_dir(out_dir, plan),
+                          tasks.run_block(tasks.TaskSpec(plan.preset, plan.digest, b, volume_only=True)))
+    events = []
+    out = run_batch([kp, hp], out_dir, workers=2, resume=True, volume_only=True, events=events.append,
+                    timeout=TIMEOUT)
+    assert [o.status for o in out] == ["baked", "failed"]
+    assert out[0].reused == len(kept) and out[0].blocks == len(plan.blocks)
+    assert "needs a knit" in out[1].error and "\n" not in out[1].error
+    assert differences(out[0].bundle, bake_volume(kp, tmp_path / "bk.loom")) == []
+    done = [e["message"] for e in events if e["preset"] == "bk" and " done on " in e["message"]]
+    assert {m.split()[0] for m in done} == {b.name for b in plan.blocks} - {b.name for b in kept}
+    assert events[-1]["overall"] == 1.0
+
+
 def test_the_cli_prints_json_progress_and_the_summary_table(tmp_path):
     hp = heightfield_preset(tmp_path, directions=24)
     r = cli("batch", hp, tmp_path / "missing.toml", "--out-dir", tmp_path / "out", "--local", "2",
@@ -99,6 +122,16 @@ def test_the_cli_prints_json_progress_and_the_summary_table(tmp_path):
     assert table[1].split()[:3] == ["bh", "baked", "bh.loom"]
     assert any(x.startswith("error:") and "missing.toml" in x for x in table)
     assert (tmp_path / "out" / "bh.loom" / "bundle.json").is_file()
+
+
+def test_the_cli_volume_flag_refuses_a_preset_without_strands_in_one_line(tmp_path):
+    r = cli("batch", heightfield_preset(tmp_path, directions=8), "--volume", "--out-dir", tmp_path / "out",
+            "--quiet", timeout=120)
+    assert r.returncode == 2, r.stderr
+    table = r.stdout.splitlines()
+    assert table[1].split()[1:3] == ["failed", "-"]  # the preset did not plan: named by its file
+    assert any(x.startswith("error:") and "needs a knit" in x for x in table), r.stdout
+    assert not list((tmp_path / "out").glob("*.loom"))
 
 
 def test_sigint_cancels_every_task_and_leaves_nothing_half_written(tmp_path):
