@@ -17,13 +17,15 @@ PYTHON311 ?= $(shell tools/find_python.sh 3.11)
 PRESET  ?= presets/plain-weave.toml
 DEMO    ?= out/plain-weave.loom
 
-.PHONY: help venv venv311 venv45 test-blender45 test test-backend test-backend-311 test-addon demo bench extension docs clean
+.PHONY: help venv venv311 venv45 test-blender45 test test-backend test-backend-311 test-addon demo bench extension docs clean \
+        assets
 
 help:
 	@echo "make demo       bake $(PRESET) into $(DEMO) and write its contact sheet"
 	@echo "make test       run the whole test suite (backend on 3.13 and 3.11, add-on through bpy)"
 	@echo "make bench      print the benchmark figures (docs/benchmarks.md)"
 	@echo "make extension  build and validate dist/loomlight-<version>-<platform>.zip"
+	@echo "make assets     bake every shipped preset and write the asset library assets/Loomlight Cloth.blend"
 	@echo "make docs       build the documentation site into build/site (strict: broken links fail)"
 	@echo "make venv       create .venv (Python 3.13, pinned requirements)"
 
@@ -88,6 +90,12 @@ docs: venv
 
 extension: venv
 	$(PY) tools/build_extension.py --output-dir dist
+
+# The Blender asset library of cloth (docs/user-guide.md, "Cloth asset library"): every shipped preset baked
+# by the batch into assets/bundles (2 local workers; --resume keeps what an earlier run baked), then
+# assets/Loomlight Cloth.blend and its catalogs. Run before `make extension` to ship it; never at install time.
+assets: venv
+	$(PY) -m precompute assets presets/*.toml --out-dir assets --local 2 --resume
 
 clean:
 	rm -rf dist wheels out build .pytest_cache

@@ -12,14 +12,14 @@ and the error re-raised, so a failed enable leaves nothing behind either.
 
 import bpy
 
-from .data import knit_settings, relocate, settings, slicing_settings
+from .data import asset_library, knit_settings, relocate, settings, slicing_settings
 from .gpu import viewport
-from .ops import add_tile, bake, bake_heightfield, jobs, knit, load_bundle, materials, slicing
+from .ops import add_tile, asset_fit, bake, bake_heightfield, jobs, knit, load_bundle, materials, slicing
 from .ui import menus, panels, volume_panel
 
 #: Modules in registration order: settings before what reads them, menus after their operators.
-MODULES = (bake_heightfield, add_tile, settings, knit_settings, slicing_settings, load_bundle, materials, knit, bake,
-           slicing, panels, volume_panel, menus)
+MODULES = (bake_heightfield, add_tile, settings, knit_settings, slicing_settings, load_bundle, materials, asset_fit,
+           knit, bake, slicing, panels, volume_panel, menus)
 
 # What register() did, undone by unregister() in reverse (makes both repeatable).
 _registered_classes: list[type] = []
@@ -43,6 +43,7 @@ def register() -> None:
         # Moved bundles are found (or reported) whenever a file is opened.
         bpy.app.handlers.load_post.append(relocate.on_load_post)
         bpy.app.handlers.load_post.append(viewport.on_load_post)
+        asset_library.register()  # Preferences › Asset Libraries › Loomlight Cloth, where assets/ was built
     except BaseException:
         unregister()
         raise
@@ -51,6 +52,7 @@ def register() -> None:
 def unregister() -> None:
     """Cancel running jobs, remove the load handler and menu entries, unregister classes in reverse order."""
     jobs.cancel_all()
+    asset_library.unregister()
     viewport.remove()
     while viewport.on_load_post in bpy.app.handlers.load_post:
         bpy.app.handlers.load_post.remove(viewport.on_load_post)

@@ -210,7 +210,7 @@ def stage_source(stage: Path, skip: set[Path]) -> None:
             if (
                 name in ("__pycache__", ".pytest_cache")
                 or name.startswith(".venv")
-                or name.endswith(".loom")
+                or (name.endswith(".loom") and here != REPO / "assets" / "bundles")  # the asset library's go in
                 or ".loom.tmp-" in name
                 or (here == REPO and name in _STAGE_SKIP_TOP | {MANIFEST})
                 or (here / name).resolve() in skip

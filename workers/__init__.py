@@ -39,4 +39,6 @@ garment_scene
     The draped-garment EEVEE scene of the shading benchmark and the seam tests.
 shading_bench
     The ``shading_bench`` worker: cloth materials against a Principled BSDF in EEVEE.
+asset_library
+    The ``asset_library`` worker: the cloth asset library's .blend (``python -m precompute assets``).
 """

@@ -15,7 +15,7 @@ signal.signal(signal.SIGINT, signal.SIG_DFL)
 signal.signal(signal.SIGTERM, signal.SIG_DFL)
 
 if len(sys.argv) != 3:
-    sys.exit("usage: python -m workers {preview,btf-render,shading_bench,slicing_bench} JOB_DIR")
+    sys.exit("usage: python -m workers {preview,btf-render,shading_bench,slicing_bench,asset_library} JOB_DIR")
 _NAME, _FOLDER = sys.argv[1], sys.argv[2]
 
 try:
@@ -23,10 +23,10 @@ try:
 except ImportError as exc:
     sys.exit(write_error(_FOLDER, "bpy-missing", str(exc)))
 
-from . import btf_render, preview, shading_bench, slicing_bench  # noqa: E402  (after the bpy check above)
+from . import asset_library, btf_render, preview, shading_bench, slicing_bench  # noqa: E402  (after the bpy check above)
 
 WORKERS = {"preview": preview.run, "btf-render": btf_render.run, "shading_bench": shading_bench.run,
-           "slicing_bench": slicing_bench.run}
+           "slicing_bench": slicing_bench.run, "asset_library": asset_library.run}
 
 if _NAME not in WORKERS:
     sys.exit(f"unknown worker {_NAME!r}; one of {', '.join(WORKERS)}")

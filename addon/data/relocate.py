@@ -55,8 +55,8 @@ def missing_bundles() -> list[MissingBundle]:
     out: dict[Path, MissingBundle] = {}
     for mat in bpy.data.materials:
         s = getattr(mat, "loomlight", None)
-        if s is None or s.kind == 'NONE' or not s.bundle_path:
-            continue
+        if s is None or s.kind == 'NONE' or not s.bundle_path or mat.library is not None:
+            continue  # a linked material's paths are its library's (read-only, resolved by Blender)
         try:
             path = absolute(s.bundle_path)
         except LoomlightError:  # relative to an unsaved file: nothing to look for

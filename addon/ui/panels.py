@@ -15,6 +15,7 @@ from ..data.settings import BAKE_COUNTS
 from ..nodes.light_drivers import KEY_LIGHT_LIMITS, key_light_problem
 from ..nodes.lights import has_light_nodes
 from ..nodes.materials import level_node
+from .asset_panel import draw_asset_library
 from .knit_panel import draw_knit
 from .svbrdf_panel import draw_svbrdf
 
@@ -90,6 +91,7 @@ def draw_settings(layout, context) -> None:
     row.operator("loomlight.apply_material", icon='MATERIAL').kind = 'AUTO'  # BTF cloth where the bundle has a BTF
     row.operator("loomlight.apply_material", text="BRDF Level").kind = 'BRDF'
     box.operator("loomlight.remove_material", icon='X')
+    draw_asset_library(layout, context)
     draw_knit(layout, context)
 
     mat = context.object.active_material if context.object is not None else None

@@ -15,7 +15,7 @@ from .. import __version__
 from ..core.errors import CancelledError, LoomlightError
 from ..core.signals import cancel_by_exception
 from . import batch as batch_command
-from . import bake, brdf, btf, contact_sheet, inspect, model, preview, svbrdf, visibility, volume
+from . import assets, bake, brdf, btf, contact_sheet, inspect, model, preview, svbrdf, visibility, volume
 from .options import EXIT_CANCELLED, EXIT_USER_ERROR, OneLineParser
 
 __all__ = ["build_parser", "main", "COMMANDS"]
@@ -24,7 +24,7 @@ __all__ = ["build_parser", "main", "COMMANDS"]
 COMMANDS = {
     "bake": bake, "visibility": visibility, "brdf": brdf, "btf": btf, "svbrdf": svbrdf, "inspect": inspect,
     "contact-sheet": contact_sheet, "model": model, "preview": preview, "volume": volume,
-    "batch": batch_command,
+    "batch": batch_command, "assets": assets,
 }
 
 

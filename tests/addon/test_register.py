@@ -45,6 +45,42 @@ def test_register_failure_is_raised_and_rolled_back(source_package, state, monke
     state.assert_same(before, state.snapshot("loomlight"))
 
 
+def test_the_asset_library_is_registered_only_where_built_and_exactly_it_removed(source_package, tmp_path,
+                                                                                monkeypatch):
+    from loomlight.addon.data import asset_library
+
+    libs = bpy.context.preferences.filepaths.asset_libraries
+
+    def entries():
+        return [(lib.name, lib.path) for lib in libs]
+
+    before = entries()
+    folder = tmp_path / "assets"
+    monkeypatch.setattr(asset_library, "library_folder", lambda: folder)
+    source_package.register()  # not built: nothing registered, the panel says how to build it
+    assert entries() == before
+    assert "make assets" in asset_library.status()[0]
+    source_package.unregister()
+    folder.mkdir()
+    (folder / "Loomlight Cloth.blend").write_bytes(b"")
+    for _ in range(2):
+        source_package.register()
+        added = [e for e in entries() if e not in before]
+        assert added == [("Loomlight Cloth", str(folder))]
+        assert asset_library.library_entry().import_method == 'APPEND'
+        assert "Asset Browser" in asset_library.status()[0]
+        source_package.unregister()
+        assert entries() == before
+    mine = libs.new(name="My cloth", directory=str(folder))  # the user's own entry for the folder stays theirs
+    try:
+        source_package.register()
+        source_package.unregister()
+        assert [e for e in entries() if e not in before] == [("My cloth", str(folder))]
+    finally:
+        libs.remove(mine)
+    assert entries() == before
+
+
 # -- operator errors -----------------------------------------------------------
 
 
