@@ -248,28 +248,28 @@ def btf_layout(b, grid=None) -> AtlasLayout:
     prepared = b.products.get(GRID_PRODUCT)
     if prepared is not None and (int(prepared["grid_lights"]), int(prepared["grid_views"])) == (gl, gv):
         lay = btf_grid_codec.layout(b, prepared)
-        _check_header(b, b.path / prepared["file"], lay, f"products.{GRID_PRODUCT}.file")
+        check_header(b, b.path / prepared["file"], lay.shape, f"products.{GRID_PRODUCT}.file")
         return lay
     path = btf_cache_file(b, gl, gv)
     if "btf" in b.products and path.is_file():
         lay = AtlasLayout.full(gl, gv, int(b.products["btf"]["resolution"]))
         try:
-            _check_header(b, path, lay, "cache")
+            check_header(b, path, lay.shape, "cache")
             return lay
         except BundleError:
             pass  # made again below
     return btf_model(b, grid).layout
 
 
-def _check_header(b, path: Path, lay: AtlasLayout, where: str) -> None:
-    """BundleError unless ``path`` is an RGBA image of ``lay``'s size (header only)."""
+def check_header(b, path: Path, shape, where: str) -> None:
+    """BundleError unless ``path`` is an RGBA image of ``shape`` (H, W) (its header only: no pixels read)."""
     if not path.is_file():
         raise BundleError(f"{b.path}: missing file {path.name}")
     try:
         info = images.image_info(str(path))
     except LoomlightError as e:
         raise BundleError(f"{b.path}: {where}: {path.name} cannot be read ({images.one_line(str(e))})") from None
-    want = (lay.shape[1], lay.shape[0], 4)
+    want = (int(shape[1]), int(shape[0]), 4)
     got = (info["width"], info["height"], len(info["channels"]))
     if got != want:
         raise BundleError(f"{b.path}: {where}: {path.name} must be {want[0]}×{want[1]} with 4 channels, "

@@ -8,6 +8,7 @@ operands are sockets or constants, every helper returns an output socket.
 from __future__ import annotations
 
 import bpy
+import numpy as np
 
 
 class Graph:
@@ -15,20 +16,18 @@ class Graph:
 
     def __init__(self, tree):
         self.tree = tree
-        self._count = 0
 
     # -- plumbing -----------------------------------------------------------
 
     def node(self, idname: str, label: str = "", **props):
+        """A new node of ``idname`` (named and labelled ``label``, ``props`` set); placed by :func:`layout`."""
         n = self.tree.nodes.new(idname)
-        col, row = divmod(self._count, 24)
-        n.location = (col * 220.0, -row * 170.0)
-        self._count += 1
         if label:
             n.label = label
             n.name = label
         for key, value in props.items():
-            setattr(n, key, value)
+            if not _same(getattr(n, key), value):  # every set costs O(nodes in the tree): skip the no-ops
+                setattr(n, key, value)
         return n
 
     def feed(self, socket, value) -> None:
@@ -42,7 +41,8 @@ class Graph:
                     value = (float(value),) * n if socket.type == 'VECTOR' else (float(value),) * 3 + (1.0,)
             elif socket.type == 'RGBA' and len(value) == 3:
                 value = (*value, 1.0)
-            socket.default_value = value
+            if not _same(socket.default_value, value):  # a new socket often holds it already
+                set_default(socket, value)
 
     # -- float math ---------------------------------------------------------
 
@@ -128,6 +128,67 @@ class Graph:
         self.tree.links.new(a, n.inputs[0])
         self.tree.links.new(b, n.inputs[1])
         return n.outputs[0]
+
+
+def _same(current, value) -> bool:
+    """Whether setting ``value`` on a property holding ``current`` would change nothing.
+
+    Numbers compare as the float32 Blender stores (so a set that rounds to the held value is a
+    no-op too); vectors and colours element by element; anything else (enums, flags, images) by ``==``.
+    """
+    if isinstance(value, (int, float)) and not isinstance(value, bool) and isinstance(current, (int, float)):
+        return bool(np.float32(value) == np.float32(current))
+    if isinstance(value, (tuple, list)):
+        try:
+            cur = tuple(current)
+        except TypeError:
+            return False
+        return len(cur) == len(value) and all(_same(c, v) for c, v in zip(cur, value))
+    if isinstance(current, (bpy.types.ID, bpy.types.bpy_struct)) or isinstance(value, bpy.types.ID):
+        return current == value
+    return type(current) is type(value) and current == value
+
+
+#: Socket types whose default values are float arrays (what :func:`set_default` writes in bulk).
+_FLOAT_SOCKETS = frozenset(('VALUE', 'VECTOR', 'RGBA'))
+
+
+def set_default(socket, value) -> None:
+    """``socket.default_value = value``, through one ``foreach_set`` of its node's inputs where it can.
+
+    A plain set makes Blender update the whole tree (O(nodes) per set, O(n²) for a group); a
+    ``foreach_set`` of the node's input defaults writes the same floats without that update (the
+    tree is tagged once it is built, :func:`layout`'s caller). Used where every input of the node
+    holds floats (value, vector, colour sockets) and the value is read back equal; a plain set
+    otherwise.
+    """
+    inputs = socket.node.inputs
+    if socket.is_output or not all(s.type in _FLOAT_SOCKETS for s in inputs):
+        socket.default_value = value
+        return
+    sizes = [1 if s.type == 'VALUE' else len(s.default_value) for s in inputs]
+    flat = np.empty(sum(sizes), dtype=np.float32)
+    inputs.foreach_get("default_value", flat)
+    index = next(i for i, s in enumerate(inputs) if s == socket)
+    start = sum(sizes[:index])
+    flat[start:start + sizes[index]] = value
+    inputs.foreach_set("default_value", flat)
+    if not _same(socket.default_value, value):
+        socket.default_value = value
+
+
+def layout(tree, columns: int = 24) -> None:
+    """Place every node of ``tree`` on a grid in creation order (``columns`` nodes per column), in one call.
+
+    Every property set on a node costs Blender time in proportion to the nodes of its tree (the tree is
+    tagged and checked per change), so a group of n nodes placed one by one costs O(n²); one
+    ``foreach_set`` of all locations costs O(n). Called once a group is built
+    (:func:`.groups.rebuilt_group`).
+    """
+    n = len(tree.nodes)
+    if n:
+        col, row = np.divmod(np.arange(n), columns)
+        tree.nodes.foreach_set("location", np.stack([col * 220.0, -row * 170.0], axis=1).astype(np.float32).ravel())
 
 
 def new_socket(tree, name: str, in_out: str, socket_type: str, default=None, min_value=None, max_value=None,

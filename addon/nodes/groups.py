@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import bpy
 
-from .graph import Graph, new_socket
+from .graph import Graph, layout, new_socket
 from .lights import has_light_nodes, light_sockets
 
 #: Custom property on node groups and materials that names the builder.
@@ -41,6 +41,8 @@ def rebuilt_group(name: str, builder: str, tree_type: str = "ShaderNodeTree"):
         tree.interface.clear()
     try:
         yield tree
+        layout(tree)  # one bulk call: placing nodes one by one costs O(n²) (graph.layout)
+        tree.update_tag()  # the defaults written in bulk (graph.set_default) reach the shaders
         tree[BUILDER_KEY] = builder
     except BaseException:
         bpy.data.node_groups.remove(tree)

@@ -32,6 +32,7 @@ from ..visibility import mesh as meshvis
 from ..visibility.shadows.fractions import ShadowFractions
 from .jobs import MESH_DEFAULTS, MESH_PRODUCTS, MeshBakeJob, mesh_setting
 from .memory import check_mesh_memory
+from .prepared import svbrdf_products, volume_atlas_product
 from .provenance import commit, directions_entry, material_dict, provenance, settings_dict
 from .stages import StageClock, check_threads, direction_set, stages
 from .svbrdf import check_svbrdf_memory, fit_statistics, svbrdf_stage
@@ -225,6 +226,7 @@ def write_mesh_products(w: BundleWriter, job: MeshBakeJob, mesh, made: Products)
         products["shadow_fractions"] = w.product("shadow_fractions", sp.fractions, surface=sp.surface)
     if made.volume is not None:
         products["volume"] = w.product("volume", made.volume)
+        products.update(volume_atlas_product(w, made.volume, products["mesh_materials"]))
     if made.svbrdf is not None:
-        products["svbrdf"] = w.product("svbrdf", made.svbrdf)
+        products.update(svbrdf_products(w, made.svbrdf))
     return products

@@ -28,6 +28,7 @@ from ..fitting.model import SVBRDF, level_count
 from ..measure.meshgonio import MeshGonio
 from ..surfaces import prepare_mesh
 from .memory import memory_budget
+from .prepared import svbrdf_products
 from .provenance import commit
 
 #: Bytes per (point, view, light) sample the acquisition and the fit hold at their peak
@@ -200,7 +201,7 @@ def write_with_svbrdf(bundle, out, svbrdf: SVBRDF, extra: dict, *, force: bool =
                 raise InputError(f"cannot copy {name} from {bundle.path}: {exc.strerror or exc}") from None
             w.files[name] = dict(meta)
         products = dict(manifest.get("products", {}))
-        products["svbrdf"] = w.product("svbrdf", svbrdf)
+        products.update(svbrdf_products(w, svbrdf))  # with svbrdf_grid: what the add-on samples
         manifest["products"] = products
         manifest["statistics"] = {**manifest.get("statistics", {}), **extra.get("statistics", {})}
         prov = dict(manifest.get("provenance", {}))

@@ -19,9 +19,10 @@ from ..volume import VolumeSettings, estimate_volume_memory
 from ..volume.job import require_yarns, volume_job
 from .jobs import load_preset, preset_source
 from .memory import memory_budget
+from .prepared import volume_atlas_product
 from .provenance import commit, material_dict, provenance
 
-__all__ = ["volume_settings", "check_volume_memory", "bake_volume"]
+__all__ = ["volume_settings", "check_volume_memory", "bake_volume", "write_volume_bundle"]
 
 
 def volume_settings(preset, **overrides) -> VolumeSettings:
@@ -85,12 +86,41 @@ def bake_volume(preset, out, *, settings: VolumeSettings = None, chart=None, for
                           f"about {est / 2**20:.0f} MiB")
     t0 = time.perf_counter()
     vol = job.run(progress=scaled(progress, 0.0, 0.95))
-    timings = {"volume": time.perf_counter() - t0}
+    return write_volume_bundle(out, preset, p, settings, vol, est, {"volume": time.perf_counter() - t0},
+                               force=force, progress=progress)
+
+
+def write_volume_bundle(out, preset, p, settings: VolumeSettings, vol, est: int, timings: dict, *,
+                        force: bool = False, progress: Progress = None) -> Path:
+    """Write a built knit volume as the ``volume`` command's bundle (a batch bake's merge writes it too).
+
+    Parameters
+    ----------
+    out : path-like
+    preset : path-like or Preset
+        What :func:`bake_volume` was given (its provenance).
+    p : Preset
+        ``preset`` loaded.
+    settings : VolumeSettings
+    vol : Volume
+    est : int
+        The memory estimate (bytes).
+    timings : dict
+        Stage seconds (``write`` is added).
+    force : bool
+    progress : callable, optional
+
+    Returns
+    -------
+    Path of the bundle.
+    """
+    timings = dict(timings)
     with BundleWriter(out, force=force) as w:
         t1 = time.perf_counter()
         products = {"volume": w.product("volume", vol),
                     "mesh_materials": w.product("mesh_materials", [material_dict(m) for m in p.materials],
                                                 names=p.material_names)}
+        products.update(volume_atlas_product(w, vol, products["mesh_materials"]))  # what the add-on samples
         timings["write"] = time.perf_counter() - t1
         b = vol.bounds
         manifest = {

@@ -74,7 +74,7 @@ def test_svbrdf_of_a_mesh_bundle_end_to_end(weave, tmp_path):
     b = bundle.open(out)
     b.verify()
     src = bundle.open(weave)
-    assert set(b.products) == set(src.products) | {"svbrdf"}
+    assert set(b.products) == set(src.products) | {"svbrdf", "svbrdf_grid"}  # + what the add-on samples
     assert np.array_equal(b.btf.images, src.btf.images)  # the input's products are kept as they were
     sv = b.svbrdf
     assert sv is b.product("svbrdf") and sv.n_lobes == 1 and sv.resolution == 4 and len(sv.levels) == 3

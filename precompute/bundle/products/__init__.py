@@ -23,14 +23,14 @@ from typing import Mapping
 
 from ...core.errors import BundleError
 from . import (brdf, btf, btf_grid, curvature_ellipses, height, illumination, material, mesh_materials, normals,
-               scatter_regions, shadow_ellipses, shadow_fractions, surface, svbrdf, visibility,
-               volume)
+               scatter_regions, shadow_ellipses, shadow_fractions, surface, svbrdf, svbrdf_grid, visibility,
+               volume, volume_atlas)
 
 #: Product name → codec module (``NAME``, ``write``, ``read``).
 CODECS: dict[str, ModuleType] = {
     c.NAME: c for c in (height, normals, material, mesh_materials, visibility, shadow_ellipses,
                         curvature_ellipses, illumination, scatter_regions, brdf, btf, btf_grid, surface,
-                        shadow_fractions, svbrdf, volume)
+                        shadow_fractions, svbrdf, svbrdf_grid, volume, volume_atlas)
 }
 
 
