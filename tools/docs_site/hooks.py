@@ -8,7 +8,8 @@ without being written into ``docs/``:
   reference cannot drift from the code;
 * ``reference/api/<package>.md`` — one page per backend package, each module
   rendered from its numpydoc docstrings by mkdocstrings;
-* ``gallery.md`` — every picture in ``docs/images/``, grouped by kind.
+* ``gallery.md`` — every picture in ``docs/images/`` with its caption from
+  ``docs/images/captions.toml``: the thesis-figure reproductions first, then by kind.
 
 They are appended to the navigation of ``mkdocs.yml`` under *Gallery* and
 *Reference*.

@@ -7,18 +7,80 @@ can check the pages without running MkDocs.
 from __future__ import annotations
 
 import argparse
+import re
+import tomllib
+from dataclasses import dataclass
 from pathlib import Path
 
 from precompute.cli.app import build_parser
 
-#: Gallery sections: file-name pattern → heading, in page order (first match wins).
+#: The heading of the gallery section of pictures that reproduce a thesis figure (they are placed there first).
+THESIS_SECTION = "Thesis figures reproduced"
+#: Gallery sections after it: file-name pattern → heading, in page order (first match wins).
 GALLERY_SECTIONS = (
     ("*-preview.png", "Fabric presets (Cycles previews of a 3 × 3 patch)"),
-    ("*-vs-*.png", "Comparisons"),
-    ("garment-*.png", "Garments"),
+    ("garment-*.png", "Garments (EEVEE and Cycles)"),
+    ("*-relaxed.png", "Parametric vs relaxed yarns"),
     ("*-contact.png", "Contact sheets of bundles"),
     ("*.png", "Figures"),
 )
+#: The captions file in ``docs/images`` (one table per picture: ``caption``, optional ``thesis``, ``thesis_caption``).
+CAPTIONS = "captions.toml"
+
+
+@dataclass(frozen=True)
+class Caption:
+    """The caption of one gallery picture.
+
+    Attributes
+    ----------
+    caption : str
+        One line: what the picture shows and how it was made.
+    thesis : str
+        The thesis figure it reproduces (``"Fig. 8.7"``), or ``""``.
+    thesis_caption : str
+        The thesis's caption of that figure, shortened (``""`` without ``thesis``).
+    """
+
+    caption: str
+    thesis: str = ""
+    thesis_caption: str = ""
+
+
+def captions(images: Path) -> dict:
+    """The captions of ``images/captions.toml``: picture file name → :class:`Caption`.
+
+    Parameters
+    ----------
+    images : Path
+        The folder of the pictures and of their captions file (``docs/images``).
+
+    Returns
+    -------
+    dict
+        File name (``str``) → :class:`Caption`; empty when there is no captions file.
+
+    Raises
+    ------
+    ValueError
+        An entry that is not a table, lacks a ``caption``, has unknown keys or
+        a ``thesis`` without ``thesis_caption``.
+    """
+    path = Path(images) / CAPTIONS
+    if not path.is_file():
+        return {}
+    out = {}
+    for name, entry in tomllib.loads(path.read_text(encoding="utf-8")).items():
+        if not isinstance(entry, dict) or not str(entry.get("caption", "")).strip():
+            raise ValueError(f"{path.name}: [{name!r}] needs a caption")
+        unknown = set(entry) - {"caption", "thesis", "thesis_caption"}
+        if unknown:
+            raise ValueError(f"{path.name}: [{name!r}] has unknown keys {sorted(unknown)}")
+        if bool(entry.get("thesis")) != bool(entry.get("thesis_caption")):
+            raise ValueError(f"{path.name}: [{name!r}] needs both thesis and thesis_caption, or neither")
+        out[name] = Caption(str(entry["caption"]).strip(), str(entry.get("thesis", "")),
+                            str(entry.get("thesis_caption", "")))
+    return out
 
 
 def _subcommands(parser: argparse.ArgumentParser) -> dict:
@@ -99,7 +161,13 @@ def api_pages(root: Path) -> dict:
 
 
 def gallery(images: Path) -> str:
-    """The gallery page: every picture under ``images``, grouped by :data:`GALLERY_SECTIONS`.
+    """The gallery page: every picture under ``images`` with its caption (``captions.toml``).
+
+    Pictures that reproduce a thesis figure come first, under
+    :data:`THESIS_SECTION`, with a table of picture → thesis figure; the others
+    are grouped by :data:`GALLERY_SECTIONS`. A picture without a caption is
+    shown with its file name (``tests/precompute/test_docs_site.py`` fails on it).
+    Each caption line links the pages of ``docs/`` that show the picture.
 
     Parameters
     ----------
@@ -109,9 +177,24 @@ def gallery(images: Path) -> str:
     Returns
     -------
     str
-        Markdown linking each picture (relative to ``docs/``), with its file name as caption.
+        Markdown linking each picture (relative to ``docs/``), each followed by its caption line.
     """
-    placed, out = set(), ["# Gallery", "", "Every picture of the documentation, made by the commands the pages name.", ""]
+    images = Path(images)
+    notes = captions(images)
+    pictures = sorted(images.glob("*.png"))
+    used = _pages_using(images)
+    out = ["# Gallery", "",
+           "Every picture of the documentation, made by the commands its caption names;",
+           "`.venv/bin/python tools/gallery_pictures.py` regenerates the preset previews and the garment pair.", ""]
+    thesis = sorted((p for p in pictures if p.name in notes and notes[p.name].thesis),
+                    key=lambda p: (_figure_number(notes[p.name].thesis), p.name))
+    if thesis:
+        out += [f"## {THESIS_SECTION}", "", "| picture | thesis | the thesis's figure |", "|---|---|---|"]
+        out += [f"| `{p.name}` | {notes[p.name].thesis} | {notes[p.name].thesis_caption} |" for p in thesis]
+        out.append("")
+        for p in thesis:
+            out += _figure(p, notes, used, f"Thesis {notes[p.name].thesis}: ")
+    placed = {p.name for p in thesis}
     for pattern, heading in GALLERY_SECTIONS:
         group = [p for p in sorted(images.glob(pattern)) if p.name not in placed]
         if not group:
@@ -119,5 +202,31 @@ def gallery(images: Path) -> str:
         out += [f"## {heading}", ""]
         for p in group:
             placed.add(p.name)
-            out += [f"![{p.stem}](images/{p.name})", "", f"*{p.stem}*", ""]
+            out += _figure(p, notes, used)
     return "\n".join(out)
+
+
+def _figure_number(reference: str) -> tuple:
+    """``"Figs. 9.10 and 10.14"`` → (9, 10): the first chapter.number of a thesis reference, for ordering."""
+    match = re.search(r"(\d+)\.(\d+)", reference)
+    return (int(match.group(1)), int(match.group(2))) if match else (999, 0)
+
+
+def _pages_using(images: Path) -> dict:
+    """Picture file name → [(page file name, page title)] of the pages in ``images``' parent that show it."""
+    used = {}
+    for page in sorted(images.parent.glob("*.md")):
+        text = page.read_text(encoding="utf-8")
+        title = next((line[2:].strip() for line in text.splitlines() if line.startswith("# ")), page.stem)
+        for name in sorted(set(re.findall(r"\(images/([^)\s#]+\.png)", text))):
+            used.setdefault(name, []).append((page.name, title))
+    return used
+
+
+def _figure(picture: Path, notes: dict, used: dict, prefix: str = "") -> list:
+    """Markdown lines of one picture and its caption line, naming the pages that show it."""
+    note = notes.get(picture.name)
+    text = note.caption if note else picture.stem
+    pages = ", ".join(f"[{title}]({page})" for page, title in used.get(picture.name, []))
+    return [f"![{picture.stem}](images/{picture.name})", "", f"*{prefix}{text}*" + (f" — in {pages}" if pages else ""),
+            ""]
