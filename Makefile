@@ -18,7 +18,7 @@ PRESET  ?= presets/plain-weave.toml
 DEMO    ?= out/plain-weave.loom
 
 .PHONY: help venv venv311 venv45 test-blender45 test test-backend test-backend-311 test-addon demo bench extension docs clean \
-        assets
+        assets gallery
 
 help:
 	@echo "make demo       bake $(PRESET) into $(DEMO) and write its contact sheet"
@@ -27,6 +27,7 @@ help:
 	@echo "make extension  build and validate dist/loomlight-<version>-<platform>.zip"
 	@echo "make assets     bake every shipped preset and write the asset library assets/Loomlight Cloth.blend"
 	@echo "make docs       build the documentation site into build/site (strict: broken links fail)"
+	@echo "make gallery    render the missing preset previews and garment pictures of docs/images (FORCE=1: all)"
 	@echo "make venv       create .venv (Python 3.13, pinned requirements)"
 
 $(VENV)/.installed: requirements.txt requirements-dev.txt
@@ -87,6 +88,11 @@ bench: venv
 docs: venv
 	NO_MKDOCS_2_WARNING=1 $(PY) -m mkdocs build --strict
 	@echo "site: build/site/index.html"
+
+# The gallery's pictures (docs/images): every shipped preset's preview and the garment in EEVEE and Cycles;
+# existing pictures are kept unless FORCE=1. Run by whoever builds a release, before `make docs`.
+gallery: venv
+	$(PY) tools/gallery_pictures.py $(if $(FORCE),--force)
 
 extension: venv
 	$(PY) tools/build_extension.py --output-dir dist

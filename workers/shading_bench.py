@@ -29,7 +29,10 @@ the system measured here, not a dependency of the worker.
 
 Result: ``blender``, ``lights``, ``warmup_s`` and ``materials``, a list of
 ``{"name", "kind", "bundle", "apply_s", "reapply_s", "first_s", "warm_s",
-"nodes", "image_nodes", "light_nodes", "mean", "image"}`` (``nodes``
+"first_cpu_s", "warm_cpu_s", "nodes", "image_nodes", "light_nodes", "mean",
+"image"}`` (``*_cpu_s``: CPU seconds of the worker process over the same
+renders, every thread — the software renderer's work, less disturbed by a
+busy machine than the wall seconds; ``nodes``
 counts every node of the material with its groups, recursively;
 ``mean`` is the mean sRGB pixel value of the last render, a check that
 something was drawn; ``image`` the PNG written into the job folder), and
@@ -148,18 +151,29 @@ def node_counts(mat) -> dict:
 def _measure(folder: Path, objs, name, kind, bundle, apply_s, reapply_s, repeat: int, lights: int) -> dict:
     stem = "".join(c if c.isalnum() else "_" for c in f"{name}_{kind}")[:60]
     image = folder / f"{stem}_l{lights}.png"
-    first = _render(image)
-    warm = min(_render(image) for _ in range(repeat))
+    first, first_cpu = _timed_render(image)
+    warm = [_timed_render(image) for _ in range(repeat)]
     return {"name": name, "kind": kind, "bundle": bundle, "apply_s": apply_s, "reapply_s": reapply_s,
-            "first_s": first, "warm_s": warm, **node_counts(objs["garment"].active_material),
+            "first_s": first, "warm_s": min(w for w, _ in warm), "first_cpu_s": first_cpu,
+            "warm_cpu_s": min(c for _, c in warm), **node_counts(objs["garment"].active_material),
             "mean": _mean(image), "image": str(image)}
 
 
 def _render(path: Path) -> float:
+    return _timed_render(path)[0]
+
+
+def _timed_render(path: Path) -> tuple[float, float]:
+    """Render the scene to ``path``: (wall seconds, CPU seconds of this process, every thread).
+
+    On software GL the renderer's threads are this process's, so the CPU
+    time is the work a render takes, far less sensitive than the wall time
+    to other processes on a shared machine (on a GPU it misses the GPU's work).
+    """
     bpy.context.scene.render.filepath = str(path)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     bpy.ops.render.render(write_still=True)
-    return time.perf_counter() - t0
+    return time.perf_counter() - t0, time.process_time() - c0
 
 
 def _mean(path: Path) -> float:

@@ -17,12 +17,15 @@ against the normal): the local light and view directions give grid
 coordinates; a bilinear blend over the 4 light nodes around l × a bilinear
 blend over the 4 view nodes around v reads 16 images at the tile coordinate
 ``fract(UV · Tiling)`` — continuous in both directions, so a slowly rotating
-light or camera shows no popping. Each read is *Closest* on the two
-pre-filtered levels of the pixel's footprint, blended (``Mipmap``): no
-hardware mip level from the jumps of ``fract`` and of the cells (what made
-streaks, seams and sparkle with *Linear*; ``docs/method.md``, "Sampling the
-BTF atlas"). The reads live in a shared sub-group (:func:`taps_group`: one
-light column, 4 view taps × 2 levels), the level coordinates in another
+light or camera shows no popping. Each read is *Closest* on one of the two
+pre-filtered levels of the pixel's footprint, the coarser one where its
+weight exceeds the dither threshold of its texel (``Mipmap``,
+``precompute.shading.dithered_levels``: the level blend on average, at half
+its taps): no hardware mip level from the jumps of ``fract`` and of the
+cells (what made streaks, seams and sparkle with *Linear*;
+``docs/method.md``, "Sampling the BTF atlas" and "What the cloth materials
+cost"). The reads live in a shared sub-group (:func:`taps_group`: one light
+column, 4 view taps), the level coordinates in another
 (:func:`levels_group`), so the group stays small and quick to build. The
 coverage makes holes: the result is mixed with a Transparent BSDF, drawn
 Dithered (:func:`configure_material`).
@@ -47,7 +50,7 @@ import bpy
 from ...precompute.shading import BTF_MIN_ALPHA
 from .graph import Graph, new_socket
 from .light_drivers import add_driver
-from .cloth_terms import finish_outputs, footprint_levels, grid_taps_xy
+from .cloth_terms import dithered_level, finish_outputs, footprint_levels, grid_taps_xy, level_picker
 from .groups import cloth_group, rebuilt_group, to_tangent
 
 BUILDER = "btf_cloth"
@@ -60,7 +63,7 @@ def group_name(bundle_name: str) -> str:
     return f"{GROUP_PREFIX} ({bundle_name})"
 
 
-#: Sampling of the atlas: level 0's texel (tests, 1×1 BRDF levels) or two footprint levels blended.
+#: Sampling of the atlas: level 0's texel (tests, 1×1 BRDF levels) or one of two footprint levels, dithered.
 INTERPOLATIONS = ('Closest', 'Mipmap')
 #: Older name of 'Mipmap' (the filtered sampling), still accepted.
 LEGACY_INTERPOLATIONS = {'Linear': 'Mipmap'}
@@ -93,10 +96,11 @@ def build(bundle, image, model, *, name: str | None = None, interpolation: str =
     name : str, optional
         Group name (default :func:`group_name`).
     interpolation : {'Mipmap', 'Closest'}
-        'Mipmap': the texel containing the tile coordinate on the two
-        pre-filtered levels of the pixel's footprint, blended (the inputs of
-        :data:`FOOTPRINT_INPUTS`); 'Closest': level 0's texel (no footprint
-        inputs). 'Linear' is the old name of 'Mipmap'.
+        'Mipmap': the texel containing the tile coordinate on one of the two
+        pre-filtered levels of the pixel's footprint (the inputs of
+        :data:`FOOTPRINT_INPUTS`), dithered by their weights
+        (``precompute.shading.dithered_levels``); 'Closest': level 0's texel
+        (no footprint inputs). 'Linear' is the old name of 'Mipmap'.
     per_light : bool, optional
         Build the Per-Light output (default: where the nodes exist).
     builder : str
@@ -118,7 +122,7 @@ def build(bundle, image, model, *, name: str | None = None, interpolation: str =
     name = name or group_name(bundle.name)
     made = []
     try:
-        taps = taps_group(f"{name} · taps", image, mip, builder)
+        taps = taps_group(f"{name} · taps", image, builder)
         made.append(taps)
         levels = levels_group(f"{name} · levels", layout, builder) if mip else None
         made.append(levels)
@@ -140,17 +144,18 @@ def _build_main(bundle, name, layout, mip, taps, levels, per_light, builder):
         tree, g, gi, go, geo, T, B, N, t = cg.tree, cg.g, cg.inputs, cg.outputs, cg.geometry, cg.T, cg.B, cg.N, cg.tile
         tree["loomlight_btf_grid"] = [gl, gv]
         tree["loomlight_btf_levels"] = layout.levels if mip else 1
-        # The atlas coordinates of the texels containing t inside cell (0, 0) on the one or two levels read.
+        vx, vy, vz = to_tangent(g, geo.outputs["Incoming"], T, B, N)
+        # The atlas coordinate of the texel containing t inside cell (0, 0) on the level read.
         if mip:
-            k0, w = footprint_levels(g, gi, geo, N, layout.resolution, layout.levels)
-            lv = g.node("ShaderNodeGroup", label="Footprint levels", node_tree=levels)
+            k0, w = footprint_levels(g, gi, vz, layout.resolution, layout.levels)
+            lv = g.node("ShaderNodeGroup", label="Footprint level", node_tree=levels)
             g.feed(lv.inputs["Tile"], t)
             g.feed(lv.inputs["Level"], k0)
-            bases = {"Base A": lv.outputs["Base A"], "Base B": lv.outputs["Base B"], "Level Mix": w}
+            g.feed(lv.inputs["Weight"], w)
+            base = lv.outputs["Base"]
         else:
-            bases = {"Base A": _level_base(g, t, 0.0, 0.0, float(layout.resolution), width, height)}
+            base = _level_base(g, t, 0.0, 0.0, float(layout.resolution), width, height)
 
-        vx, vy, vz = to_tangent(g, geo.outputs["Incoming"], T, B, N)
         view_taps = [(g.mul(idx, ch / height), w) for idx, w in _grid_taps(g, vx, vy, vz, gv)]
 
         def column(col_offset, label):
@@ -160,8 +165,7 @@ def _build_main(bundle, name, layout, mip, taps, levels, per_light, builder):
             for c, (row, w) in enumerate(view_taps):
                 g.feed(n.inputs[f"Row {c}"], row)
                 g.feed(n.inputs[f"Weight {c}"], w)
-            for key, sock in bases.items():
-                g.feed(n.inputs[key], sock)
+            g.feed(n.inputs["Base"], base)
             return n.outputs["Color"], n.outputs["Alpha"]
 
         # Coverage and ambient response: the extra column.
@@ -176,48 +180,40 @@ def _build_main(bundle, name, layout, mip, taps, levels, per_light, builder):
         def btf_radiance(l, e):
             """E · max(l_z, 0) · F(l, v) · tint / max(α, ε) for a world direction ``l``."""
             lx, ly, lz = to_tangent(g, l, T, B, N)
+            cos = g.maximum(lz, 0.0)
             f = None
-            for a, (lidx, lw) in enumerate(_grid_taps(g, lx, ly, lz, gl)):
+            for a, (lidx, lw) in enumerate(_grid_taps(g, lx, ly, cos, gl, z_clamped=True)):
                 col, _ = column(g.mul(lidx, cw / width), f"l{a}")
                 term = g.scale(col, lw)
                 f = term if f is None else g.vadd(f, term)
-            cos = g.maximum(lz, 0.0)
             return g.vmul(g.scale(g.vmul(f, e), cos), unpremult)
 
         finish_outputs(cg, btf_radiance, ambient, alpha_s)
     return tree
 
 
-def taps_group(name: str, image, mip: bool, builder: str = BUILDER):
+def taps_group(name: str, image, builder: str = BUILDER):
     """The shared sub-group of one light column: Σ_c Weight c · read(Column, Row c) over 4 view taps.
 
     Inputs Column (atlas x offset of the cell column), Row 0–3 and Weight 0–3
-    (the view taps' atlas y offsets and weights), Base A (and with ``mip``
-    Base B and Level Mix: the texel coordinates inside cell (0, 0) of the two
-    levels and the coarser one's weight); outputs Color and Alpha. Every read
-    is *Closest*: no hardware mip level, no filtering across cells.
+    (the view taps' atlas y offsets and weights), Base (the texel coordinate
+    inside cell (0, 0) of the level read); outputs Color and Alpha. Every
+    read is *Closest*: no hardware mip level, no filtering across cells.
     """
     with rebuilt_group(name, f"{builder}_taps") as tree:
         for sock in ("Column", *(f"Row {c}" for c in range(4)), *(f"Weight {c}" for c in range(4))):
             new_socket(tree, sock, 'INPUT', 'NodeSocketFloat')
-        new_socket(tree, "Base A", 'INPUT', 'NodeSocketVector')
-        if mip:
-            new_socket(tree, "Base B", 'INPUT', 'NodeSocketVector')
-            new_socket(tree, "Level Mix", 'INPUT', 'NodeSocketFloat')
+        new_socket(tree, "Base", 'INPUT', 'NodeSocketVector')
         new_socket(tree, "Color", 'OUTPUT', 'NodeSocketColor')
         new_socket(tree, "Alpha", 'OUTPUT', 'NodeSocketFloat')
         g = Graph(tree)
         gi, go = g.node("NodeGroupInput"), g.node("NodeGroupOutput")
-        bases = [gi.outputs["Base A"]] + ([gi.outputs["Base B"]] if mip else [])
         col_sum = alpha_sum = None
         for c in range(4):
             offset = g.combine(gi.outputs["Column"], gi.outputs[f"Row {c}"], 0.0)
-            reads = [g.texture(image, g.vadd(base, offset), interpolation='Closest', extension='EXTEND',
-                               label=f"v{c} level {'ab'[k]}") for k, base in enumerate(bases)]
-            (col, alpha), w = reads[0], gi.outputs[f"Weight {c}"]
-            if mip:
-                col = _mix_colour(g, gi.outputs["Level Mix"], col, reads[1][0])
-                alpha = g.mix(alpha, reads[1][1], gi.outputs["Level Mix"])
+            col, alpha = g.texture(image, g.vadd(gi.outputs["Base"], offset), interpolation='Closest',
+                                   extension='EXTEND', label=f"v{c}")
+            w = gi.outputs[f"Weight {c}"]
             term = g.scale(col, w)
             col_sum = term if col_sum is None else g.vadd(col_sum, term)
             alpha_sum = g.mul(alpha, w) if alpha_sum is None else g.math('MULTIPLY_ADD', alpha, w, alpha_sum)
@@ -227,31 +223,28 @@ def taps_group(name: str, image, mip: bool, builder: str = BUILDER):
 
 
 def levels_group(name: str, layout, builder: str = BUILDER):
-    """The shared sub-group that turns the footprint's finer level k0 into the two levels' texel coordinates.
+    """The shared sub-group that picks the footprint's level and gives the texel coordinate on it.
 
-    Inputs Tile (the tile coordinate t) and Level (k0 of
-    :func:`.cloth_terms.footprint_levels`); outputs Base A and Base B,
-    ``(t · R_k + origin_k + 1) / (W, H)`` of k0 and k0 + 1 (the blend weight
-    is the footprint's w: ``precompute.shading.btf_atlas.level_weights``).
-    Each level's origin and size are picked from the layout by comparisons with k.
+    Inputs Tile (the tile coordinate t), Level (k0 of
+    :func:`.cloth_terms.footprint_levels`) and Weight (its w); output Base,
+    ``(t · R_k + origin_k + 1) / (W, H)`` of the level k
+    (:func:`.cloth_terms.dithered_level`). Each level's origin and size are
+    picked from the layout by comparisons with k.
     """
     height, width = layout.shape
     with rebuilt_group(name, f"{builder}_levels") as tree:
         new_socket(tree, "Tile", 'INPUT', 'NodeSocketVector')
         new_socket(tree, "Level", 'INPUT', 'NodeSocketFloat')
-        for sock in ("Base A", "Base B"):
-            new_socket(tree, sock, 'OUTPUT', 'NodeSocketVector')
+        new_socket(tree, "Weight", 'INPUT', 'NodeSocketFloat')
+        new_socket(tree, "Base", 'OUTPUT', 'NodeSocketVector')
         g = Graph(tree)
         gi, go = g.node("NodeGroupInput"), g.node("NodeGroupOutput")
-        k0 = gi.outputs["Level"]
-        for k, out in ((k0, "Base A"), (g.add(k0, 1.0), "Base B")):
-            ox = oy = size = None
-            for j, ((x, y), rk) in enumerate(zip(layout.origins, layout.sizes)):
-                hit = g.math('COMPARE', k, float(j), 0.5)
-                ox = g.mul(hit, float(x)) if ox is None else g.math('MULTIPLY_ADD', hit, float(x), ox)
-                oy = g.mul(hit, float(y)) if oy is None else g.math('MULTIPLY_ADD', hit, float(y), oy)
-                size = g.mul(hit, float(rk)) if size is None else g.math('MULTIPLY_ADD', hit, float(rk), size)
-            tree.links.new(_level_base(g, gi.outputs["Tile"], ox, oy, size, width, height), go.inputs[out])
+        k0, tile = gi.outputs["Level"], gi.outputs["Tile"]
+
+        coarse = level_picker(g, g.add(k0, 1.0), layout.levels)(layout.sizes)
+        pick = level_picker(g, dithered_level(g, tile, k0, gi.outputs["Weight"], coarse), layout.levels)
+        ox, oy = pick([x for x, _ in layout.origins]), pick([y for _, y in layout.origins])
+        tree.links.new(_level_base(g, tile, ox, oy, pick(layout.sizes), width, height), go.inputs["Base"])
     return tree
 
 
@@ -265,21 +258,13 @@ def _level_base(g: Graph, t, ox, oy, size, width: int, height: int):
     return g.vmul(inside, (1.0 / width, 1.0 / height, 0.0))
 
 
-def _mix_colour(g: Graph, w, a, b):
-    """a + (b − a)·w of two colour sockets (a Mix node in colour mode)."""
-    n = g.node("ShaderNodeMix", data_type='RGBA', blend_type='MIX', clamp_factor=False)
-    g.feed(n.inputs[0], w)
-    g.tree.links.new(a, n.inputs[6])
-    g.tree.links.new(b, n.inputs[7])
-    return n.outputs[2]
-
-
-def _grid_taps(g: Graph, x, y, z, size: int):
+def _grid_taps(g: Graph, x, y, z, size: int, *, z_clamped: bool = False):
     """Bilinear taps of a tangent-frame direction on the size×size grid: [(node index j·G + i, weight)] × 4.
 
     The taps of :func:`.cloth_terms.grid_taps_xy` (``precompute.shading.grid_taps``), as node indices.
     """
-    return [(g.math('MULTIPLY_ADD', j, float(size), i), w) for i, j, w in grid_taps_xy(g, x, y, z, size)]
+    return [(g.math('MULTIPLY_ADD', j, float(size), i), w)
+            for i, j, w in grid_taps_xy(g, x, y, z, size, z_clamped=z_clamped)]
 
 
 def configure_material(mat, scene=None) -> None:

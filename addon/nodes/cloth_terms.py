@@ -1,7 +1,8 @@
 """Pieces several cloth groups build alike: the footprint's level pair and the outputs with holes.
 
 :func:`footprint_levels` is the level of detail of the SVBRDF cloth (and the
-formula of the BTF cloth's pre-filtered levels, ``precompute.shading.btf_atlas``);
+formula of the BTF cloth's pre-filtered levels, ``precompute.shading.btf_atlas``),
+:func:`dithered_level` the one level of the pair both read;
 :func:`grid_taps_xy` the bilinear taps of a direction on the light/view grids
 (``precompute.shading.grid_taps``);
 :func:`finish_outputs` wires the Per-Light, Key Light and Alpha outputs of a
@@ -11,13 +12,13 @@ Transparent BSDF by a coverage.
 
 from __future__ import annotations
 
-from ...precompute.shading import FOOTPRINT_COS_FLOOR
+from ...precompute.shading import DITHER_STEPS, FOOTPRINT_COS_FLOOR
 from .graph import Graph
 from .lights import key_light_terms, light_accumulation, per_light_terms
 
 
-def footprint_levels(g: Graph, gi, geo, N, resolution: int, n_levels: int):
-    """The level pair of the pixel's footprint: (k₀, w) float sockets.
+def footprint_levels(g: Graph, gi, view_z, resolution: int, n_levels: int):
+    """The level pair of the pixel's footprint: (k₀, w) float sockets (``view_z``: v·n, a float socket).
 
     λ = log2((Pixel Size + Pixel Angle · distance) / max(|v·n|, floor) · max(Tiling / UV Scale) · R) + Filter Bias,
     clamped to [0, K − 1]; k₀ = min(⌊λ⌋, K − 2), w = λ − k₀ (``precompute.shading.btf_atlas.footprint_lod``
@@ -25,7 +26,7 @@ def footprint_levels(g: Graph, gi, geo, N, resolution: int, n_levels: int):
     and Tiling; K ≥ 2.
     """
     cam = g.node("ShaderNodeCameraData")
-    cos = g.maximum(g.math('ABSOLUTE', g.dot(geo.outputs["Incoming"], N)), FOOTPRINT_COS_FLOOR)
+    cos = g.maximum(g.math('ABSOLUTE', view_z), FOOTPRINT_COS_FLOOR)
     world = g.div(g.math('MULTIPLY_ADD', gi.outputs["Pixel Angle"], cam.outputs["View Distance"],
                          gi.outputs["Pixel Size"]), cos)
     dx, dy, _ = g.separate(g.vmath('DIVIDE', gi.outputs["Tiling"], gi.outputs["UV Scale"]))
@@ -36,13 +37,45 @@ def footprint_levels(g: Graph, gi, geo, N, resolution: int, n_levels: int):
     return k0, g.sub(lam, k0)
 
 
-def grid_taps_xy(g: Graph, x, y, z, size: int):
+def dithered_level(g: Graph, t, k0, w, coarse_size):
+    """The one level of the footprint's pair a pixel reads: k₀ + [w > h], a float socket.
+
+    h = fract(i·a₁ + j·a₂) of the texel (i, j) = ⌊t · R_{k₀+1}⌋ of the coarser level
+    (``coarse_size``: a float socket or constant, or a vector socket (X, Y, ·) for a level of
+    X × Y texels), a₁, a₂ = ``DITHER_STEPS`` — ``precompute.shading.dithered_levels`` and
+    ``dither_threshold``, the CPU twins.
+    """
+    vector = getattr(coarse_size, "type", None) == 'VECTOR'
+    scaled = g.vmul(t, coarse_size) if vector else g.scale(t, coarse_size)
+    ix, iy, _ = g.separate(g.vmath('FLOOR', scaled))
+    h = g.math('FRACT', g.math('MULTIPLY_ADD', ix, DITHER_STEPS[0], g.mul(iy, DITHER_STEPS[1])))
+    return g.add(k0, g.gt(w, h))
+
+
+def level_picker(g: Graph, k, levels: int):
+    """``pick(values)`` → Σ_j [k = j] · values[j] (a socket, 0.0 if all are 0): the value of level ``k``.
+
+    The comparisons of ``k`` with 0 … levels − 1 are made once, for every ``pick``; zeros add no node.
+    """
+    hits = [g.math('COMPARE', k, float(j), 0.5) for j in range(levels)]
+
+    def pick(values):
+        out = None
+        for hit, value in zip(hits, values):
+            if value:
+                out = g.mul(hit, float(value)) if out is None else g.math('MULTIPLY_ADD', hit, float(value), out)
+        return 0.0 if out is None else out
+    return pick
+
+
+def grid_taps_xy(g: Graph, x, y, z, size: int, *, z_clamped: bool = False):
     """Bilinear taps of a tangent-frame direction on the G×G grid: [(column i, row j, weight)] × 4 sockets.
 
     ``precompute.shading.grid_taps``: p = (x, y)/sqrt(1 + max(z, 0)), c = (p + 1)/2·(G − 1),
     i0 = clamp(⌊c⌋, 0, G − 2), f = c − i0; order (i0, j0), (i0+1, j0), (i0, j0+1), (i0+1, j0+1).
+    ``z_clamped``: ``z`` is max(z, 0) already (a socket the caller needs too).
     """
-    s = g.div(1.0, g.math('SQRT', g.add(g.maximum(z, 0.0), 1.0)))
+    s = g.div(1.0, g.math('SQRT', g.add(z if z_clamped else g.maximum(z, 0.0), 1.0)))
     half = 0.5 * (size - 1)
     out = []
     for comp in (x, y):
@@ -74,8 +107,9 @@ def finish_outputs(cg, radiance, ambient, alpha) -> None:
     """
     g, tree, go = cg.g, cg.tree, cg.outputs
 
+    transparent = g.node("ShaderNodeBsdfTransparent")  # one for both outputs
+
     def with_holes(shader):
-        transparent = g.node("ShaderNodeBsdfTransparent")
         mix = g.node("ShaderNodeMixShader")
         g.feed(mix.inputs["Fac"], alpha)
         tree.links.new(transparent.outputs[0], mix.inputs[1])
@@ -89,3 +123,19 @@ def finish_outputs(cg, radiance, ambient, alpha) -> None:
     l_key, e_key = key_light_terms(g, cg.inputs, cg.geometry)
     tree.links.new(with_holes(g.emission(g.vadd(radiance(l_key, e_key), ambient))), go.inputs["Key Light"])
     tree.links.new(alpha, go.inputs["Alpha"])
+
+
+def material_outputs(tree):
+    """Two Material Output nodes in material node tree ``tree``: ("EEVEE Output" target EEVEE, "Cycles Output").
+
+    The cloth materials feed the EEVEE one from the Per-Light output (where Blender has the per-light
+    nodes) and the Cycles one from the Key Light output.
+    """
+    outs = []
+    for label, target, y in (("EEVEE Output", 'EEVEE', 100), ("Cycles Output", 'CYCLES', -150)):
+        node = tree.nodes.new("ShaderNodeOutputMaterial")
+        node.name = node.label = label
+        node.target = target
+        node.location = (400, y)
+        outs.append(node)
+    return tuple(outs)

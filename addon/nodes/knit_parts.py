@@ -1,4 +1,4 @@
-"""Parts of the Knit Volume group (:mod:`.knit_volume`), each built once per volume and used twice.
+"""Parts of the Knit Volume group (:mod:`.knit_volume`), each built once per volume (and used once or twice).
 
 Blender updates a node tree after every change, so building one tree of a
 thousand nodes takes tens of seconds; split into these nested groups the
@@ -31,7 +31,7 @@ def build_level_group(name: str, atlas_img, table_img, levels: int, q: int, inte
 
     Inputs: Level (integer-valued), Depth (box heights), Spacing (the layer's path, box heights), X, Y
     (tile coordinate). Outputs: Q0…Q{q−1} (RGB) and Q0 A… (alpha) of the field groups, and Opacity
-    ``1 − (1 − α)^(Spacing · Z)`` of the level. Built once per volume, used for both levels read.
+    ``1 − (1 − α)^(Spacing · Z)`` of the level. Built once per volume, used for the one (dithered) level read.
     """
     width, height = (int(n) for n in atlas_img.size)
     with rebuilt_group(name, LEVEL_BUILDER) as tree:

@@ -8,11 +8,14 @@ tangent frame, the group evaluates what ``precompute.volume.shade`` does
 * the mip level from the pixel's footprint — world size of a pixel (View
   Distance × Pixel Angle, or Ortho Pixel for an orthographic camera, both
   driven by the scene camera) over the world size of a level-0 voxel
-  (UV Scale / Tiling / X) — and the two levels around it, mixed;
+  (UV Scale / Tiling / X) — and one of the two levels around it, the
+  coarser where its weight exceeds the dither threshold of its voxel column
+  (:func:`.cloth_terms.dithered_level`; ``precompute.volume.shade``: the
+  mix of both on average, at half the reads);
 * per level, the level table gives where the level lies in the atlas
   (``addon/data/volume_images.py``); the two z-slices around the layer's
   depth are read (Closest or Linear inside the slice, periodic) and mixed
-  by hand — 2 × Q reads per level;
+  by hand — 2 × Q reads;
 * the layer's opacity ``1 − (1 − α)^(spacing · Z)``, spacing = Density ×
   the layer's share / max(|cos θ_view|, 0.05);
 * Banks shading (eq. 9.1) for each light: per-light nodes in EEVEE on
@@ -41,7 +44,7 @@ from ...precompute.volume.shade import (BASE_CHANNELS, DIFFUSE_MODES, MIN_VIEW_C
                                         quantities)
 from ..data.bundles import absolute
 from ..data.volume_images import chart_from_file, chart_image, volume_atlas
-from .cloth_terms import finish_outputs
+from .cloth_terms import dithered_level, finish_outputs, level_picker, material_outputs
 from .groups import BUILDER_KEY, cloth_group, to_tangent
 from .knit_parts import build_chart_group, build_level_group, build_light_group
 from .knit_shells import CULL_ATTRIBUTE, DEPTH_ATTRIBUTE, SPACING_ATTRIBUTE, ensure_modifier
@@ -115,8 +118,11 @@ def build(bundle, volume, atlas_img, table_img, *, name: str, interpolation: str
         fp = g.div(pixel, g.maximum(voxel, 1e-30))
         lam = g.math('MINIMUM', g.maximum(g.math('LOGARITHM', g.maximum(fp, 1e-30), 2.0), 0.0), float(levels - 1))
         k0 = g.math('FLOOR', lam)
-        k1 = g.math('MINIMUM', g.add(k0, 1.0), float(levels - 1))
-        fk = g.sub(lam, k0)
+        # One level read: k0 + 1 where λ − k0 exceeds the dither threshold of its voxel column (x, y).
+        pick = level_picker(g, g.add(k0, 1.0), levels)
+        coarse = g.combine(pick([lv.shape[2] for lv in volume.levels]), pick([lv.shape[1] for lv in volume.levels]),
+                           0.0)
+        k = dithered_level(g, cg.tile, k0, g.sub(lam, k0), coarse)
 
         level_group = build_level_group(name.replace(GROUP_PREFIX, LEVEL_PREFIX, 1), atlas_img, table_img, levels, q,
                                         interpolation)
@@ -129,11 +135,8 @@ def build(bundle, volume, atlas_img, table_img, *, name: str, interpolation: str
                 g.feed(node.inputs[socket], value)
             return [(node.outputs[f"Q{qi}"], node.outputs[f"Q{qi} A"]) for qi in range(q)], node.outputs["Opacity"]
 
-        f0, a_0 = read_level(k0, "level a")
-        f1, a_1 = read_level(k1, "level b")
-        fields = [(g.vadd(c0, g.scale(g.vmath('SUBTRACT', c1, c0), fk)), g.mix(a0, a1, fk))
-                  for (c0, a0), (c1, a1) in zip(f0, f1)]
-        alpha = g.math('MINIMUM', g.maximum(g.mix(a_0, a_1, fk), 0.0), 1.0)
+        fields, opacity = read_level(k, "level")
+        alpha = g.math('MINIMUM', g.maximum(opacity, 0.0), 1.0)
         gdir = g.normalize(fields[0][0])
         kd_mat, ks = fields[1]
         n_exp, loop, _ = g.separate(fields[2][0])
@@ -251,7 +254,7 @@ def build_volume_material(b, scene, *, name=None, key_light=None, tiling=None, u
     old = _old_settings(mat)
     new_chart = chart_for(b, scene, materials, chart) if chart is not None or old is None else None
     key_light = key_light if key_light is not None else default_key_light(scene)
-    atlas_img, table_img, _ = volume_atlas(b, volume, materials)
+    atlas_img, table_img = volume_atlas(b, volume, materials)
     group = build(b, volume, atlas_img, table_img, name=group_name(label), interpolation=interpolation)
     group["loomlight_height_ratio"] = float(volume.size[2] / volume.size[0])
     group["loomlight_stitches"] = [int(n) for n in volume.stitches]
@@ -329,14 +332,7 @@ def _fill(mat, group, chart_group, chart_img, scene, key_light, old) -> None:
     drive_camera(node, scene)
     for i in range(2):
         add_driver(node.inputs["UV Scale"], i, "s", [("s", 'MATERIAL', mat, f"loomlight.uv_scale[{i}]")])
-    eevee = tree.nodes.new("ShaderNodeOutputMaterial")
-    eevee.name = eevee.label = "EEVEE Output"
-    eevee.target = 'EEVEE'
-    eevee.location = (400, 100)
-    cycles = tree.nodes.new("ShaderNodeOutputMaterial")
-    cycles.name = cycles.label = "Cycles Output"
-    cycles.target = 'CYCLES'
-    cycles.location = (400, -150)
+    eevee, cycles = material_outputs(tree)
     per_light = "Per-Light" in node.outputs
     tree.links.new(node.outputs["Per-Light" if per_light else "Key Light"], eevee.inputs["Surface"])
     tree.links.new(node.outputs["Key Light"], cycles.inputs["Surface"])

@@ -38,6 +38,7 @@ from ..data import cloth_scale
 from ..data.bundle_images import FILE_KEY, btf_image, btf_layout, heightfield_images
 from ..data.bundles import absolute
 from . import brdf_level, btf_cloth, heightfield_cloth, knit_volume, svbrdf_cloth
+from .cloth_terms import material_outputs
 from .groups import BUILDER_KEY
 from .light_drivers import default_key_light, drive_ambient, drive_key_light
 from .material_tags import tag_material
@@ -62,6 +63,8 @@ class ClothSettings:
         Linear RGB multiplier.
     use_lod, lod_near, lod_far : bool, float, float
         The distance blend to the BRDF level and its range (scene units).
+    filter_bias : float
+        Added to the footprint's mip level (BTF and SVBRDF cloth; 0 where the group has no such input).
     """
 
     tiling: tuple = (1.0, 1.0)
@@ -70,6 +73,7 @@ class ClothSettings:
     use_lod: bool = False
     lod_near: float = 5.0
     lod_far: float = 20.0
+    filter_bias: float = 0.0
 
 
 def tiling_pair(tiling) -> tuple:
@@ -123,6 +127,7 @@ def settings_of(mat):
         strength=float(inputs["Strength"].default_value) if "Strength" in inputs else 1.0,
         tint=tuple(inputs["Tint"].default_value)[:3] if "Tint" in inputs else (1.0, 1.0, 1.0),
         use_lod=blend is not None,
+        filter_bias=float(inputs["Filter Bias"].default_value) if "Filter Bias" in inputs else 0.0,
         **({} if blend is None else dict(lod_near=blend[0], lod_far=blend[1])),
     )
 
@@ -224,13 +229,15 @@ def _keeping_settings(b):
 
 
 def _set_inputs(node, opts) -> None:
-    """Write the Tiling, Strength and Tint of :class:`ClothSettings` ``opts`` into a group node's inputs."""
+    """Write the Tiling, Strength, Tint and Filter Bias of :class:`ClothSettings` ``opts`` into a group node."""
     if "Tiling" in node.inputs:
         node.inputs["Tiling"].default_value = (*opts.tiling, 1.0)
     if "Strength" in node.inputs:
         node.inputs["Strength"].default_value = float(opts.strength)
     if "Tint" in node.inputs:
         node.inputs["Tint"].default_value = (*opts.tint, 1.0)
+    if "Filter Bias" in node.inputs:
+        node.inputs["Filter Bias"].default_value = float(opts.filter_bias)
 
 
 def _existing(name: str, fresh: bool):
@@ -366,14 +373,7 @@ def _fill(mat, group, far_group, scene, key_light, opts) -> None:
     nodes = [_group_node(tree, group, scene, key_light, opts, (-200, 0))]
     if far_group is not None:
         nodes.append(_group_node(tree, far_group, scene, key_light, opts, (-200, -500)))
-    eevee = tree.nodes.new("ShaderNodeOutputMaterial")
-    eevee.name = eevee.label = "EEVEE Output"
-    eevee.target = 'EEVEE'
-    eevee.location = (400, 100)
-    cycles = tree.nodes.new("ShaderNodeOutputMaterial")
-    cycles.name = cycles.label = "Cycles Output"
-    cycles.target = 'CYCLES'
-    cycles.location = (400, -150)
+    eevee, cycles = material_outputs(tree)
     per_light = "Per-Light" in nodes[0].outputs
 
     def out(node, which):

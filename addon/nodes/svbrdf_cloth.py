@@ -13,8 +13,10 @@ Per pixel:
 1. the level λ from the footprint of one tile point (the BTF cloth's
    formula and inputs: UV Scale, Pixel Size, Pixel Angle, Filter Bias,
    driven by ``btf_cloth.drive_footprint``), clamped to the fitted levels;
-   the two nearest levels k₀ and k₀ + 1 are both read and shaded, and the
-   results blended by λ − k₀ — no automatic mipmaps, no averaged parameters;
+   of the two nearest levels k₀ and k₀ + 1 one is read and shaded, k₀ + 1
+   where λ − k₀ exceeds the dither threshold of its entry
+   (:func:`.cloth_terms.dithered_level`) — the blend on average at half the
+   reads; no automatic mipmaps, no averaged parameters;
 2. the view in the garment's tangent frame (the UV map's) gives the 4
    bilinear taps of the view grid: T(v), alpha and the ambient response of
    each level, continuous in v (per pixel, no slice popping);
@@ -40,7 +42,7 @@ from ...precompute.shading import BTF_MIN_ALPHA
 from ..data.bundle_images import stamp
 from ..data.svbrdf_images import svbrdf_image
 from .btf_cloth import FOOTPRINT_INPUTS
-from .cloth_terms import finish_outputs, footprint_levels, grid_taps_xy
+from .cloth_terms import dithered_level, finish_outputs, footprint_levels, grid_taps_xy
 from .graph import Graph
 from .groups import cloth_group, to_tangent
 from .lights import has_light_nodes
@@ -48,7 +50,7 @@ from .lights import has_light_nodes
 BUILDER = "svbrdf_cloth"
 GROUP_PREFIX = "SVBRDF Cloth"
 #: Bumped when the group's nodes change, so groups built by an older version are rebuilt.
-BUILD_VERSION = 1
+BUILD_VERSION = 2
 #: Custom property of the group: :func:`build_key` of what it was built from.
 BUILD_KEY = "loomlight_svbrdf_key"
 
@@ -115,61 +117,56 @@ def build(bundle, image, layout, *, name: str | None = None, per_light: bool | N
                      inputs=FOOTPRINT_INPUTS if n_levels > 1 else (), output=("Alpha", 'NodeSocketFloat')) as cg:
         tree, g, gi, geo, T, B, N, t = cg.tree, cg.g, cg.inputs, cg.geometry, cg.T, cg.B, cg.N, cg.tile
         tree["loomlight_svbrdf"] = [lay.resolution, lay.grid_views, n_levels, lay.n_lobes]
-        if n_levels > 1:
-            k0, w = footprint_levels(g, gi, geo, N, lay.resolution, n_levels)
-            level_sockets = [(k0, None), (g.add(k0, 1.0), w)]
+        vx, vy, vz = to_tangent(g, geo.outputs["Incoming"], T, B, N)
+        if n_levels > 1:  # one level of the footprint's pair, dithered by its weight
+            k0, w = footprint_levels(g, gi, vz, lay.resolution, n_levels)
+            coarse = g.mul(g.math('POWER', 2.0, g.math('MULTIPLY_ADD', k0, -1.0, -1.0)), float(lay.resolution))
+            k = dithered_level(g, t, k0, w, coarse)
         else:
-            level_sockets = [(0.0, None)]
+            k = 0.0
         page = (lay.resolution / width, 2.0 * lay.resolution / height)
+        base = _level_base(g, t, k, lay.resolution, width, height)
 
-        def read(base, offset, label):
+        def read(offset, label):
             return g.texture(image, g.vadd(base, offset), interpolation='Closest', extension='EXTEND', label=label)
 
-        vx, vy, vz = to_tangent(g, geo.outputs["Incoming"], T, B, N)
         v_t = g.combine(vx, vy, vz)
-        # Page offsets of the 4 view taps: T at page (i, j), the ambient response at (i, G + j).
-        taps = []
-        for ix, iy, tw in grid_taps_xy(g, vx, vy, vz, lay.grid_views):
-            off = g.combine(g.mul(ix, page[0]), g.mul(iy, page[1]), 0.0)
-            taps.append((off, g.vadd(off, (0.0, lay.grid_views * page[1], 0.0)), tw))
-        levels = []
-        for li, (k, w) in enumerate(level_sockets):
-            base = _level_base(g, t, k, lay.resolution, width, height)
-            tag = f"level {'ab'[li]}"
-            tab = alpha = amb = None
-            for c, (off, off_a, tw) in enumerate(taps):
-                col, a = read(base, off, f"T {tag} v{c}")
-                acol, _ = read(base, off_a, f"ambient {tag} v{c}")
-                tab = g.scale(col, tw) if tab is None else g.vadd(tab, g.scale(col, tw))
-                amb = g.scale(acol, tw) if amb is None else g.vadd(amb, g.scale(acol, tw))
-                alpha = g.mul(a, tw) if alpha is None else g.math('MULTIPLY_ADD', a, tw, alpha)
-            params = {}
-            for pname in lay.pages:
-                col_row = lay.page_of(pname)
-                params[pname], _ = read(base, (col_row[0] * page[0], col_row[1] * page[1], 0.0), f"{pname} {tag}")
-            frame = (params["tangent"], params["binormal"], params["normal"])
-            levels.append({
-                "w": w, "params": params, "frame": frame,
-                "table": g.vmath('MAXIMUM', tab, (0.0, 0.0, 0.0)),
-                "alpha": g.math('MAXIMUM', alpha, 0.0, clamp=True),
-                "ambient": g.vmath('MAXIMUM', amb, (0.0, 0.0, 0.0)),
-                "view": tuple(g.dot(axis, v_t) for axis in frame),
-            })
+        # The 4 view taps: T at page (i, j), the ambient response at (i, G + j).
+        tab = alpha = amb = None
+        pages = {}  # grid index socket → its page offset (two taps share each column and each row)
+
+        def page_offset(index, size):
+            key = (index.as_pointer(), size)
+            if key not in pages:
+                pages[key] = g.mul(index, size)
+            return pages[key]
+
+        for c, (ix, iy, tw) in enumerate(grid_taps_xy(g, vx, vy, vz, lay.grid_views)):
+            off = g.combine(page_offset(ix, page[0]), page_offset(iy, page[1]), 0.0)
+            col, a = read(off, f"T v{c}")
+            acol, _ = read(g.vadd(off, (0.0, lay.grid_views * page[1], 0.0)), f"ambient v{c}")
+            tab = g.scale(col, tw) if tab is None else g.vadd(tab, g.scale(col, tw))
+            amb = g.scale(acol, tw) if amb is None else g.vadd(amb, g.scale(acol, tw))
+            alpha = g.mul(a, tw) if alpha is None else g.math('MULTIPLY_ADD', a, tw, alpha)
+        params = {}
+        for pname in lay.pages:
+            col_row = lay.page_of(pname)
+            params[pname], _ = read((col_row[0] * page[0], col_row[1] * page[1], 0.0), pname)
+        frame = (params["tangent"], params["binormal"], params["normal"])
+        level = {"params": params, "frame": frame, "table": g.vmath('MAXIMUM', tab, (0.0, 0.0, 0.0)),
+                 "view": tuple(g.dot(axis, v_t) for axis in frame)}
+        alpha = g.math('MAXIMUM', alpha, 0.0, clamp=True)
         above_v = g.gt(vz, 0.0)
-        alpha = _blend(g, [lv["alpha"] for lv in levels], levels, scalar=True)
         st = gi.outputs["Strength"]
         alpha_s = g.math('MULTIPLY_ADD', g.sub(alpha, 1.0), st, 1.0, clamp=True)  # 1 − s(1 − α)
         # Premultiplied colours over max(α, ε): the Mix with Transparent multiplies by α_s again.
         unpremult = g.vmath('SCALE', gi.outputs["Tint"], scale=g.div(above_v, g.maximum(alpha, BTF_MIN_ALPHA)))
-        ambient = g.vmul(g.vmul(gi.outputs["Ambient"], _blend(g, [lv["ambient"] for lv in levels], levels)),
-                         unpremult)
+        ambient = g.vmul(g.vmul(gi.outputs["Ambient"], g.vmath('MAXIMUM', amb, (0.0, 0.0, 0.0))), unpremult)
 
         def radiance(l, e):
             """E · F(l, v) · tint / max(α, ε) for a world direction ``l`` (0 below the tangent plane)."""
             lx, ly, lz = to_tangent(g, l, T, B, N)
-            l_t = g.combine(lx, ly, lz)
-            fs = [_lafortune(g, lv, l_t, lay.n_lobes) for lv in levels]
-            f = _blend(g, fs, levels)
+            f = _lafortune(g, level, g.combine(lx, ly, lz), lay.n_lobes)
             return g.vmul(g.scale(g.vmul(f, e), g.gt(lz, 0.0)), unpremult)
 
         finish_outputs(cg, radiance, ambient, alpha_s)
@@ -204,13 +201,3 @@ def _lafortune(g: Graph, lv: dict, l_t, n_lobes: int):
         lobe = g.vmath('POWER', g.vmath('MAXIMUM', base, (0.0, 0.0, 0.0)), p[f"lobe{i}.N"])
         total = g.vadd(total, lobe)
     return g.scale(g.vmul(lv["table"], total), g.maximum(lpz, 0.0))
-
-
-def _blend(g: Graph, values, levels, *, scalar: bool = False):
-    """``values[0] + (values[1] − values[0]) · w`` over the two levels (the one value for a single level)."""
-    if len(values) == 1:
-        return values[0]
-    w = levels[1]["w"]
-    if scalar:
-        return g.mix(values[0], values[1], w)
-    return g.vmath('MULTIPLY_ADD', g.vmath('SUBTRACT', values[1], values[0]), g.combine(w, w, w), values[0])

@@ -13,7 +13,10 @@ bundle cannot make are listed as skipped; Mesa's on-disk shader cache is
 off, :data:`WORKER_ENVIRONMENT`). Per material: the apply time
 (``loomlight.apply_material`` in a fresh file, and a re-apply), the first
 render (shader compilation included) and the best warm render, and their
-ratios to the Principled BSDF measured in the same process.
+ratios to the Principled BSDF measured in the same process; also the CPU
+seconds of the worker over the warm renders (every thread: on software GL
+the renderer's work, much less disturbed than the wall time by other
+processes on a shared machine) and their ratio.
 
 Without ``--bundle`` the suite bakes its own into a temporary folder
 (:func:`default_bundles`): the ``plain-weave`` heightfield preset as
@@ -39,7 +42,7 @@ from ..core.blender_worker import EXTENSION_ROOT, run_worker
 from ..core.errors import InputError
 from .timing import targets_line
 
-__all__ = ["add_options", "run_shading", "print_shading", "default_bundles", "measure", "TARGETS", "BTF_ARGS",
+__all__ = ["add_options", "add_ratios", "run_shading", "print_shading", "default_bundles", "measure", "TARGETS", "BTF_ARGS",
            "HEIGHTFIELD_PRESET", "BTF_PRESET", "WORKER_ENVIRONMENT",
            "SVBRDF_ARGS", "VOLUME_ARGS"]
 
@@ -141,11 +144,7 @@ def run_shading(repeat: int, options: Optional[argparse.Namespace] = None) -> di
             work.mkdir()
             runs.append(measure(bundles, n, size=options.size, samples=options.samples,
                                 resolution=options.resolution, repeat=repeat, kinds=options.kind, workdir=work))
-    for r in runs:
-        base = next(m for m in r["materials"] if m["kind"] == "PRINCIPLED")
-        for m in r["materials"]:
-            m["warm_ratio"] = m["warm_s"] / base["warm_s"]
-            m["first_ratio"] = m["first_s"] / base["first_s"]
+    add_ratios(runs)
     cloth = [m for r in runs for m in r["materials"] if m["kind"] != "PRINCIPLED"]
     return {
         "settings": {"size": options.size, "samples": options.samples, "resolution": options.resolution,
@@ -159,6 +158,19 @@ def run_shading(repeat: int, options: Optional[argparse.Namespace] = None) -> di
     }
 
 
+def add_ratios(runs: Sequence[dict]) -> None:
+    """Give every material of each worker result in ``runs`` its ratios to that run's Principled BSDF.
+
+    ``warm_ratio``, ``first_ratio`` (wall seconds) and ``warm_cpu_ratio``, ``first_cpu_ratio`` (CPU
+    seconds): each against the first PRINCIPLED material of the same run (the same process).
+    """
+    for r in runs:
+        base = next(m for m in r["materials"] if m["kind"] == "PRINCIPLED")
+        for m in r["materials"]:
+            for key in ("warm", "first", "warm_cpu", "first_cpu"):
+                m[f"{key}_ratio"] = m[f"{key}_s"] / base[f"{key}_s"]
+
+
 def print_shading(res: dict, out=sys.stdout) -> None:
     """Human-readable report of :func:`run_shading`."""
     s = res["settings"]
@@ -168,12 +180,12 @@ def print_shading(res: dict, out=sys.stdout) -> None:
         print("", file=out)
         print(f"{r['lights']} light(s), Blender {r['blender']}; warm-up render {r['warmup_s']:.2f} s", file=out)
         print(f"  {'material':44s} {'kind':11s} {'nodes':>5s} {'img':>4s} {'apply':>6s} {'again':>6s} "
-              f"{'first':>7s} {'ratio':>6s} {'warm':>7s} {'ratio':>6s}", file=out)
+              f"{'first':>7s} {'ratio':>6s} {'warm':>7s} {'ratio':>6s} {'cpu':>7s} {'ratio':>6s}", file=out)
         for m in r["materials"]:
             apply = "" if m["apply_s"] is None else f"{m['apply_s']:6.2f} {m['reapply_s']:6.2f}"
             print(f"  {m['name'][:44]:44s} {m['kind']:11s} {m['nodes']:5d} {m['image_nodes']:4d} {apply:>13s} "
-                  f"{m['first_s']:7.2f} {m['first_ratio']:6.2f} {m['warm_s']:7.2f} {m['warm_ratio']:6.2f}",
-                  file=out)
+                  f"{m['first_s']:7.2f} {m['first_ratio']:6.2f} {m['warm_s']:7.2f} {m['warm_ratio']:6.2f} "
+                  f"{m['warm_cpu_s']:7.2f} {m['warm_cpu_ratio']:6.2f}", file=out)
         skipped = {}
         for k in r["skipped"]:
             skipped.setdefault(Path(k["bundle"]).name, []).append(k["kind"])

@@ -1,4 +1,4 @@
-"""``batch PRESETS… --out-dir DIR [--local N | --scheduler URL] [--resume] [--force]``: many bakes on dask.
+"""``batch PRESETS… --out-dir DIR [--local N | --scheduler URL] [--resume] [--force] [--volume]``: many bakes on dask.
 
 Each preset is split into blocks that run on a ``LocalCluster`` of N worker
 processes or on a farm's running ``dask scheduler`` (docs/farm.md); progress
@@ -35,6 +35,8 @@ def add_parser(sub) -> None:
                    help="ray tracing threads per task (default: the CPUs over the local workers)")
     p.add_argument("--visibility-block", type=int, default=VISIBILITY_BLOCK, metavar="N",
                    help=f"directions per visibility task of a heightfield preset (default {VISIBILITY_BLOCK})")
+    p.add_argument("--volume", action="store_true",
+                   help="each preset's knit volume alone, the bundle the volume command makes (knit or weave presets)")
     p.add_argument("--timeout", type=float, metavar="S", help="seconds the whole batch may take")
     p.add_argument("--max-memory", type=budget_gib, metavar="GIB", help="memory budget of each bundle's estimate")
     p.add_argument("--quiet", action="store_true", help="no progress output")
@@ -79,7 +81,8 @@ def run(args) -> int:
     try:
         outcomes = run_batch(args.presets, args.out_dir, workers=args.local, scheduler=args.scheduler,
                              resume=args.resume, force=args.force, events=events, max_memory=args.max_memory,
-                             threads=args.threads, timeout=args.timeout, visibility_block=args.visibility_block)
+                             threads=args.threads, timeout=args.timeout, visibility_block=args.visibility_block,
+                             volume_only=args.volume)
     except (CancelledError, KeyboardInterrupt):
         print("cancelled; bundles written before are whole, no other was written (--resume goes on)",
               file=sys.stderr)

@@ -14,7 +14,8 @@ without Blender.
 
 from __future__ import annotations
 
-from .btf_atlas import FOOTPRINT_COS_FLOOR, AtlasLayout, footprint_lod, level_sizes, level_weights, prefilter
+from .btf_atlas import (DITHER_STEPS, FOOTPRINT_COS_FLOOR, AtlasLayout, dither_threshold, dithered_levels, footprint_lod,
+                        level_sizes, level_weights, prefilter)
 from .btf_cloth import BTF_INTERPOLATIONS, BTF_MIN_ALPHA, GRID_PRODUCT, BTFCloth
 from .grids import (BTF_ATLAS_BUDGET, EXACT_FIT_RIDGE, btf_grid_size, exact_grid_weights, grid_directions,
                     grid_taps, grid_to_hemisphere, hemisphere_to_grid)
@@ -27,7 +28,7 @@ __all__ = [
     "BTF_ATLAS_BUDGET", "BTF_INTERPOLATIONS", "BTF_MIN_ALPHA", "FOOTPRINT_COS_FLOOR", "GRID_PRODUCT", "DEFAULT_SOFTNESS", "EXACT_FIT_RIDGE", "HORIZON_WIDTH", "INTERPOLATIONS",
     "IRRADIANCE_PER_WATT", "LIGHT_KINDS",
     "AtlasLayout", "BTFCloth", "HeightfieldCloth",
-    "btf_grid_size", "ellipse_shadow", "footprint_lod", "level_sizes", "level_weights", "prefilter", "exact_grid_weights", "grid_directions", "grid_taps", "grid_to_hemisphere",
+    "btf_grid_size", "dither_threshold", "dithered_levels", "DITHER_STEPS", "ellipse_shadow", "footprint_lod", "level_sizes", "level_weights", "prefilter", "exact_grid_weights", "grid_directions", "grid_taps", "grid_to_hemisphere",
     "hemisphere_to_grid", "horizon", "lobe", "local_light", "pixel_uvs", "sample", "sample_extend",
     "tile_coordinates", "to_srgb",
     "SVBRDFAtlas", "SVBRDFCloth", "camera_pixel_size", "read_svbrdf", "view_grid",

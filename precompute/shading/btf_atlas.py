@@ -15,9 +15,12 @@ atlas's own mip levels average neighbouring cells. Instead:
   level 0 at the cell's corner, level 1 to its right, the smaller ones
   under level 1 (:class:`AtlasLayout`);
 * the node group reads the texel containing the tile coordinate with
-  *Closest* (no derivatives, no mip, no anisotropic probes) on two levels
-  chosen from the pixel's footprint (:func:`footprint_lod`) and blends them
-  — trilinear in the level, nearest inside a level (:func:`level_weights`).
+  *Closest* (no derivatives, no mip, no anisotropic probes) on one of the
+  two levels around the pixel's footprint (:func:`footprint_lod`,
+  :func:`level_weights`): the coarser one where its weight w exceeds a
+  dither threshold of the coarser level's texel (:func:`dithered_levels`),
+  so a region reads level k₀ + 1 on a fraction w of its texels — the blend
+  on average at half the taps of blending both levels in every pixel.
 
 Shapes: levels are ``(G_v², G_l² + 1, R_k, R_k, 4)`` float32 (RGB
 premultiplied, A = coverage, as ``BTFCloth.tiles``); the atlas is
@@ -33,6 +36,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..core.errors import InputError
+
+#: Steps of the R2 low-discrepancy sequence: texel (i, j) of a level has the dither threshold
+#: fract(i·a₁ + j·a₂) (:func:`dither_threshold`); neighbouring texels get well-spread thresholds.
+DITHER_STEPS = (0.7548776662466927, 0.5698402909980532)
 
 #: Smallest |cos θ_v| the footprint divides by (grazing views get the level of ~84°, not an infinite one).
 FOOTPRINT_COS_FLOOR = 0.1
@@ -228,3 +235,38 @@ def level_weights(lod, levels: int):
         return np.zeros(lam.shape, np.int64), np.zeros(lam.shape)
     k0 = np.minimum(np.floor(lam), levels - 2)
     return k0.astype(np.int64), lam - k0
+
+
+def dither_threshold(t, size, size_y=None) -> np.ndarray:
+    """h (...) float64 in [0, 1): the dither threshold of the texel of a level containing t (...,2).
+
+    ``fract(i·a₁ + j·a₂)`` of the texel (i, j) = ⌊t·(size, size_y)⌋
+    (wrapped, as a *Closest* read), a₁, a₂ = :data:`DITHER_STEPS`; the
+    level is size × size_y texels (size² by default); either may be an
+    (...) int array (one level per pixel).
+    """
+    t = np.asarray(t, dtype=np.float64)
+    size = np.asarray(size)
+    size_y = size if size_y is None else np.asarray(size_y)
+    i = np.mod(np.floor(t[..., 0] * size), size)
+    j = np.mod(np.floor(t[..., 1] * size_y), size_y)
+    return np.mod(i * DITHER_STEPS[0] + j * DITHER_STEPS[1], 1.0)
+
+
+def dithered_levels(lod, t, sizes) -> np.ndarray:
+    """The one level a pixel reads: (...) int64, k₀ + [w > h] (:func:`level_weights`, :func:`dither_threshold`).
+
+    ``h`` is the threshold of the texel of level k₀ + 1 containing the tile
+    coordinate t (...,2), so over a region the texels of level k₀ + 1 are a
+    fraction w of all, evenly spread (an ordered dither of the level blend);
+    exactly one level at integer λ, like the blend. ``sizes`` are the
+    levels' R_k (:func:`level_sizes`).
+    """
+    sizes = np.asarray(sizes, dtype=np.int64)
+    levels = len(sizes)
+    t = np.asarray(t, dtype=np.float64)
+    k0, w = level_weights(np.broadcast_to(lod, t.shape[:-1]), levels)
+    if levels == 1:
+        return k0
+    h = dither_threshold(t, sizes[k0 + 1])
+    return k0 + (w > h).astype(np.int64)

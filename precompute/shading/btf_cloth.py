@@ -20,13 +20,13 @@ import numpy as np
 from ..core.errors import BundleError, InputError
 from ..measure.btf import BTF, direction_weights
 from .grids import btf_grid_size, exact_grid_weights, grid_directions, grid_taps
-from .btf_atlas import AtlasLayout, level_weights, pack, prefilter, unpack
+from .btf_atlas import AtlasLayout, dithered_levels, level_weights, pack, prefilter, unpack
 from .sampling import texel_closest, tile_coordinates, units
 
 #: Product name of the prepared atlas in a bundle (``precompute.bundle.products.btf_grid``).
 GRID_PRODUCT = "btf_grid"
 #: How the CPU twin reads the grid images (the node group: "closest" or "mipmap").
-BTF_INTERPOLATIONS = ("closest", "linear", "mipmap")
+BTF_INTERPOLATIONS = ("closest", "linear", "mipmap", "trilinear")
 
 #: Floor of the coverage that un-premultiplies the BTF colour (holes: colour and coverage are both ~0).
 BTF_MIN_ALPHA = 1e-4
@@ -64,10 +64,12 @@ class BTFCloth:
 
     * ``F, α`` = the 16-tap blend at t: ``"closest"`` reads the level-0 texel
       containing t, ``"linear"`` reads level 0 bilinearly with periodic wrap,
-      ``"mipmap"`` reads the texel containing t on the levels ⌊λ⌋ and ⌊λ⌋ + 1
-      of the pixel's footprint λ and blends them
-      (:func:`~precompute.shading.btf_atlas.level_weights`) — what the node
-      group does;
+      ``"mipmap"`` reads the texel containing t on one of the levels ⌊λ⌋ and
+      ⌊λ⌋ + 1 of the pixel's footprint λ, dithered by their weights
+      (:func:`~precompute.shading.btf_atlas.dithered_levels`) — what the node
+      group does; ``"trilinear"`` blends both levels in every pixel
+      (:func:`~precompute.shading.btf_atlas.level_weights`: the dither's
+      average, the node group's before issue 16's tap budget);
     * ``c = tint · (Σ_lights E · max(l_z, 0) · F + ambient · A_rgb)`` (premultiplied);
     * coverage α (from the view taps of the extra column); with hole
       strength s, ``α_s = 1 − s·(1 − α)``;
@@ -262,10 +264,13 @@ class BTFCloth:
         """[(level, weight (...,1))] the reads are blended with (one level unless ``"mipmap"``)."""
         if interpolation not in BTF_INTERPOLATIONS:
             raise InputError(f"interpolation must be one of {BTF_INTERPOLATIONS}, got {interpolation!r}")
-        if interpolation != "mipmap":
+        if interpolation not in ("mipmap", "trilinear"):
             return [(0, np.ones(t.shape[:-1] + (1,)))]
         if lod is None:
-            raise InputError("mipmap sampling needs the footprint level (lod)")
+            raise InputError(f"{interpolation} sampling needs the footprint level (lod)")
+        if interpolation == "mipmap":
+            k = dithered_levels(lod, t, [lev.shape[2] for lev in self.levels])
+            return [(j, (k == j)[..., None].astype(np.float64)) for j in np.unique(k)]
         k0, w = level_weights(np.broadcast_to(lod, t.shape[:-1]), len(self.levels))
         out = []
         for k in range(len(self.levels)):

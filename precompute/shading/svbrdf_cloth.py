@@ -34,11 +34,13 @@ a garment per pixel:
   max(|v·n|, 0.1)`` world units on the garment (orthographic: ortho scale /
   pixels; perspective: sensor / (focal length · pixels) per unit of
   distance, :func:`camera_pixel_size`), i.e. ``λ = log2(that · Tiling / UV
-  scale · R) + bias`` level-0 entries; clamped to [0, K − 1]. The two
-  nearest *fitted* levels k₀ = min(⌊λ⌋, K − 2) and k₀ + 1 are both shaded
-  and their results blended with weight ``λ − k₀``
-  (:func:`~precompute.shading.btf_atlas.level_weights`): parameters are
-  never averaged, each level is the one the fit made for that group of
+  scale · R) + bias`` level-0 entries; clamped to [0, K − 1]. Of the two
+  nearest *fitted* levels k₀ = min(⌊λ⌋, K − 2) and k₀ + 1 one is shaded:
+  k₀ + 1 where its weight ``λ − k₀`` exceeds the dither threshold of its
+  entry (:func:`~precompute.shading.btf_atlas.dithered_levels`), so a
+  region shows level k₀ + 1 on that fraction of its entries — the blend of
+  both (``blend=True``) on average, at half the reads and lobes: parameters
+  are never averaged, each level is the one the fit made for that group of
   points (8.4.1).
 
 Shading, per pixel with tile coordinate ``t = fract(uv · tiling)`` and the
@@ -47,7 +49,7 @@ entry of level k that holds t (Closest):
 * ``F_k = T_k(v) · l′_z · (ρ + Σ lobes)`` (premultiplied RGB, the radiance
   per unit irradiance, cosine included as in the thesis; 0 for l_z ≤ 0 or
   v_z ≤ 0), ``α_k = T_k,a(v)``;
-* ``F, α, A`` blended over the two levels;
+* ``F, α, A`` of the dithered level (or blended over the two, ``blend``);
 * ``c = tint · (E · F + ambient · A)``; with hole strength s,
   ``α_s = clamp(1 − s·(1 − α), 0, 1)``;
 * pixel = ``α_s · c / max(α, 1e-4) + (1 − α_s) · background`` (the node
@@ -63,7 +65,7 @@ import numpy as np
 
 from ..core.errors import BundleError, InputError
 from ..fitting import SVBRDF, SVBRDFLevel, evaluate, lafortune
-from .btf_atlas import level_weights
+from .btf_atlas import dithered_levels, level_weights
 from .btf_cloth import BTF_MIN_ALPHA
 from .grids import btf_grid_size, grid_directions, grid_taps
 from .sampling import tile_coordinates
@@ -351,11 +353,20 @@ class SVBRDFCloth:
             amb[sel] = np.maximum(aa, 0.0) * (v[sel][:, 2:3] > 0)
         return f, alpha, amb
 
-    def lookup(self, uv, light, view, lam, *, tiling=1.0) -> tuple:
-        """F, α, A blended over the two levels around λ (``btf_atlas.level_weights``), at garment UVs (...,2)."""
+    def lookup(self, uv, light, view, lam, *, tiling=1.0, blend: bool = False) -> tuple:
+        """F, α, A of the level the node group reads around λ, at garment UVs (...,2).
+
+        The level ``btf_atlas.dithered_levels`` picks per pixel (k₀ or k₀ + 1 by the dither of the coarser
+        level's entry, what the node group does); ``blend``: both levels shaded and blended by
+        ``btf_atlas.level_weights`` (the dither's average, the group before issue 16's budget).
+        """
         t = tile_coordinates(uv, tiling)
         lead = t.shape[:-1]
-        k0, w = level_weights(np.broadcast_to(np.asarray(lam, np.float64), lead), self.n_levels)
+        lam = np.broadcast_to(np.asarray(lam, np.float64), lead)
+        if not blend:
+            sizes = [lv.resolution for lv in self.svbrdf.levels][: self.n_levels]
+            return self.level_lookup(t, light, view, dithered_levels(lam, t, sizes))
+        k0, w = level_weights(lam, self.n_levels)
         f0, a0, m0 = self.level_lookup(t, light, view, k0)
         if self.n_levels < 2:
             return f0, a0, m0

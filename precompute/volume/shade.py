@@ -5,8 +5,10 @@ inside the volume's box) :func:`shade` evaluates what the node group
 ``addon/nodes/knit_volume.py`` evaluates per pixel of a shell layer:
 
 1. **Mip level** by footprint: λ = clamp(log2(footprint), 0, L − 1), the
-   footprint in level-0 voxels per pixel; levels ⌊λ⌋ and ⌊λ⌋ + 1 are read
-   and mixed linearly with λ − ⌊λ⌋.
+   footprint in level-0 voxels per pixel; of levels ⌊λ⌋ and ⌊λ⌋ + 1 one is
+   read: ⌊λ⌋ + 1 where λ − ⌊λ⌋ exceeds the dither threshold of its voxel
+   column (``precompute.shading.dither_threshold``), the linear mix of both
+   on average at half the reads (``level_dither=False``: the mix itself).
 2. **Slice sampling**: a level's voxel fields (:func:`level_fields`) are
    read per z-slice (closest or bilinear in x and y, wrapping: the volume
    repeats) and interpolated by hand between the two slices around the
@@ -53,6 +55,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..core.errors import InputError
+from ..shading.btf_atlas import dither_threshold
 from .model import ROLE_LEG, Volume
 from .shadows import shadow_weights
 
@@ -242,7 +245,7 @@ def _normalised(v: np.ndarray) -> np.ndarray:
 
 def shade(volume: Volume, points, light, view, chart=None, *, materials: KnitMaterials | None = None,
           irradiance=1.0, ambient=0.0, diffuse: str = "banks", footprint=1.0, spacing=None,
-          interpolation: str = "linear", fields: tuple | None = None) -> VoxelShading:
+          interpolation: str = "linear", fields: tuple | None = None, level_dither: bool = True) -> VoxelShading:
     """Shade sample points of a knit volume (eq. 9.1, charts, shadows, mips; see the module notes).
 
     Parameters
@@ -273,6 +276,9 @@ def shade(volume: Volume, points, light, view, chart=None, *, materials: KnitMat
         Reads inside a slice (z is always linear between slices).
     fields : tuple, optional
         Ready :func:`level_fields` of ``volume`` and ``materials`` (saves rebuilding them).
+    level_dither : bool
+        Read one of the two levels around λ, dithered per voxel column of the coarser (what the
+        material does); False: mix both by λ − ⌊λ⌋.
 
     Returns
     -------
@@ -298,6 +304,10 @@ def shade(volume: Volume, points, light, view, chart=None, *, materials: KnitMat
     k0 = np.floor(lam).astype(np.int64)
     k1 = np.minimum(k0 + 1, len(fields) - 1)
     fk = (lam - k0)[:, None]
+    if level_dither:  # level k1 where its weight exceeds the threshold of its voxel column: one level read
+        xs, ys = (np.array([fl.shape[axis] for fl in fields]) for axis in (2, 1))
+        k0 = np.where(fk[:, 0] > dither_threshold(t, xs[k1], ys[k1]), k1, k0)
+        fk = np.zeros_like(fk)
     f = np.zeros((p, fields[0].shape[-1]))
     alpha = np.zeros(p)
     for k in np.unique(np.concatenate([k0, k1])):

@@ -90,9 +90,10 @@ def test_group_build_is_idempotent_and_failure_leaves_nothing(btf_bundle, monkey
     inputs = [s.name for s in g2.interface.items_tree if s.item_type == 'SOCKET' and s.in_out == 'INPUT']
     assert inputs[:8] == ["UV", "Tiling", "Strength", "Tint", "UV Scale", "Pixel Size", "Pixel Angle", "Filter Bias"]
     outputs = [s.name for s in g2.interface.items_tree if s.in_out == 'OUTPUT']
-    # One shared taps group (4 view taps × 2 levels) used once for the ambient column and 4 times per light output.
+    # One shared taps group (4 view taps on the one dithered level) used once for the ambient column and 4 times
+    # per light output.
     textures = [n for n in taps.nodes if n.bl_idname == "ShaderNodeTexImage"]
-    assert len(textures) == 8 and not any(n.bl_idname == "ShaderNodeTexImage" for n in g2.nodes)
+    assert len(textures) == 4 and not any(n.bl_idname == "ShaderNodeTexImage" for n in g2.nodes)
     assert {n.interpolation for n in textures} == {'Closest'}, "no hardware mip level from the fract jumps"
     uses = [n for n in g2.nodes if n.bl_idname == "ShaderNodeGroup" and n.node_tree == taps]
     assert len(uses) == 1 + 4 * (2 if "Per-Light" in outputs else 1)

@@ -9,6 +9,12 @@
 * Apply loads and does not recompute: a second apply, in a new file, reads
   the derived images from the cache beside the bundle (writing is made to
   fail and nothing breaks); a cache file of another size is made again.
+* BTF and SVBRDF cloth read one pre-filtered level per pixel (the footprint's
+  pair dithered, ``precompute.shading.dithered_levels``): the BTF's shared taps
+  group has 4 Closest taps and is used once for the ambient column and 4 times
+  per light output (20 taps per pixel and light path), the SVBRDF's 8 + 4 + 4L
+  taps are none of them per light, and neither group repeats a computation;
+  the knit volume reads its level group once (one level, not two mixed).
 * The draped-garment scene of the benchmark: isometric UVs, frames, lights.
 * The ``shading_bench`` worker end to end at a tiny size (slow).
 """
@@ -35,6 +41,20 @@ _LIGHT_NODES = ("ShaderNodeLightEvaluation", "ShaderNodeLightInfo", "ShaderNodeS
 @pytest.fixture(scope="module")
 def tiny_bundle(source_addon, tmp_path_factory):
     return _cloth.bake_tiny(tmp_path_factory.mktemp("cost"))
+
+
+@pytest.fixture(scope="module")
+def btf_bundle(source_addon, tmp_path_factory):
+    return _cloth.bake_tiny_btf(tmp_path_factory.mktemp("cost_btf"))
+
+
+@pytest.fixture(scope="module")
+def svbrdf_bundle(source_addon, tmp_path_factory):
+    from loomlight.precompute import bundle, directions, fitting
+    from tests.precompute import _svbrdf
+
+    sv = _svbrdf.synthetic(fitting, directions, resolution=8, n_lobes=2, n_views=16, n_lights=24, seed=3)
+    return _svbrdf.write_bundle(bundle, sv, tmp_path_factory.mktemp("cost_svbrdf") / "synthetic.loom")
 
 
 def _bundle(path):
@@ -213,6 +233,87 @@ def test_a_cache_file_of_another_size_or_damaged_is_made_again(tiny_bundle, tmp_
     assert not older.exists() and not target.exists(), "a new bake's file replaces the key's older ones"
 
 
+# -- BTF and SVBRDF cloth: one level per pixel, no per-light taps ------------------------------------------------
+
+
+def _light_and_key_paths(tree):
+    """(nodes downstream of the light nodes, nodes downstream of the Key inputs) of a cloth group."""
+    light = [n.name for n in tree.nodes if n.bl_idname in _LIGHT_NODES[:3]]
+    gi = next(n for n in tree.nodes if n.bl_idname == "NodeGroupInput")
+    key = {link.to_node.name for link in tree.links if link.from_node == gi and link.from_socket.name.startswith("Key ")}
+    return downstream(tree, light), downstream(tree, key) | key
+
+
+def test_btf_group_reads_one_level_per_pixel_through_one_shared_taps_group(btf_bundle):
+    from loomlight.addon.data import bundle_images
+    from loomlight.addon.nodes import btf_cloth
+
+    b = _bundle(btf_bundle)
+    image, layout = bundle_images.btf_image(b, 4)
+    assert layout.levels > 2, "the tiny BTF has several pre-filtered levels (the dither is built)"
+    tree = btf_cloth.build(b, image, layout)
+    taps = bpy.data.node_groups[f"{tree.name} · taps"]
+    reads = [n for n in taps.nodes if n.bl_idname == "ShaderNodeTexImage"]
+    assert len(reads) == 4 and {n.interpolation for n in reads} == {'Closest'}
+    # Each read has its own address: 4 view taps of one level, not 2 levels × 2 (the blend of before issue 16).
+    assert len(set(structural_keys(taps)[n.name] for n in reads)) == 4
+    assert not any(n.bl_idname == "ShaderNodeTexImage" for n in tree.nodes)
+    uses = {n.name for n in tree.nodes if n.bl_idname == "ShaderNodeGroup" and n.node_tree == taps}
+    per_light, key = _light_and_key_paths(tree)
+    assert len(uses & per_light) == 4 and len(uses & key) == 4, "4 light taps per light path"
+    assert len(uses - per_light - key) == 1, "the ambient column and coverage: once, shared by both outputs"
+    # The level group is evaluated once per pixel, outside the per-light part.
+    levels = [n.name for n in tree.nodes if n.bl_idname == "ShaderNodeGroup"
+              and n.node_tree == bpy.data.node_groups[f"{tree.name} · levels"]]
+    assert len(levels) == 1 and not set(levels) & (per_light | key)
+    for t in (tree, taps, bpy.data.node_groups[f"{tree.name} · levels"]):
+        keys = structural_keys(t)
+        counts = Counter(keys.values())
+        assert not [n for n, k in keys.items() if counts[k] > 1], f"{t.name}: nodes computing the same thing"
+
+
+def test_svbrdf_group_reads_one_level_and_no_tap_per_light(svbrdf_bundle):
+    from loomlight.addon.data import svbrdf_images
+    from loomlight.addon.nodes import svbrdf_cloth
+
+    b = _bundle(svbrdf_bundle)
+    image, layout = svbrdf_images.svbrdf_image(b, 4)
+    assert layout.n_levels > 1
+    tree = svbrdf_cloth.build(b, image, layout)
+    reads = [n for n in tree.nodes if n.bl_idname == "ShaderNodeTexImage"]
+    # 4 view taps of T and of the ambient response, ρ, 3 frame axes, 4 per lobe: one level's worth.
+    assert len(reads) == 8 + 4 + 4 * layout.n_lobes
+    per_light, key = _light_and_key_paths(tree)
+    assert not any(tree.nodes[n].bl_idname == "ShaderNodeTexImage" for n in per_light | key)
+    # One light: the frames, the lobes and the direct term of one level (about 15 + 12 per lobe nodes).
+    assert len(per_light) <= 30 + 14 * layout.n_lobes, f"one light adds {len(per_light)} nodes"
+    # The key-light path is the same code, plus the key light's own direction and irradiance nodes.
+    assert abs(len(per_light) - len(key)) <= 25
+    keys = structural_keys(tree)
+    counts = Counter(keys.values())
+    assert not [n for n, k in keys.items() if counts[k] > 1], "nodes computing the same thing"
+
+
+def test_knit_volume_reads_one_level_per_layer_pixel(source_addon, tmp_path):
+    from loomlight.addon.nodes import knit_volume
+    from tests.precompute import knit_volumes as kv
+
+    b = _bundle(kv.write_bundle(kv.stitch_like(shape=(4, 16, 16)), tmp_path / "knit.loom"))
+    assert len(b.volume.levels) > 2
+    mat = knit_volume.build_volume_material(b, bpy.context.scene)
+    tree = mat.node_tree.nodes[knit_volume.GROUP_NODE].node_tree
+    level_uses = [n for n in tree.nodes if n.bl_idname == "ShaderNodeGroup" and n.node_tree is not None
+                  and n.node_tree.name.startswith(knit_volume.LEVEL_PREFIX)]
+    assert len(level_uses) == 1, "one (dithered) level read, not the two levels mixed"
+    level = level_uses[0].node_tree
+    q = len([s for s in level.interface.items_tree if s.in_out == 'OUTPUT' and s.name.endswith(" A")])
+    reads = [n for n in level.nodes if n.bl_idname == "ShaderNodeTexImage"]
+    assert len(reads) == 1 + 2 * q, "the level table and two z-slices per field group"
+    assert not any(n.bl_idname == "ShaderNodeTexImage" for n in tree.nodes)
+    per_light, key = _light_and_key_paths(tree)
+    assert level_uses[0].name not in per_light | key, "the fields are read once, before the per-light part"
+
+
 # -- the benchmark scene and worker ---------------------------------------------------------------------------------
 
 
@@ -254,4 +355,5 @@ def test_shading_bench_worker_measures_every_applicable_kind(tiny_bundle, tmp_pa
     assert "BTF" in {s["kind"] for s in res["skipped"]}, "a heightfield bundle has no BTF: listed, not measured"
     hf = by_kind["HEIGHTFIELD"]
     assert hf["apply_s"] > 0 and hf["first_s"] > 0 and hf["warm_s"] > 0 and hf["mean"] > 0.01
+    assert 0 < hf["warm_cpu_s"] and 0 < hf["first_cpu_s"], "the renders' CPU seconds"
     assert hf["image_nodes"] >= 5 and hf["light_nodes"] == 2 and hf["nodes"] > by_kind["PRINCIPLED"]["nodes"]

@@ -90,8 +90,9 @@ def test_group_build_is_idempotent_and_failure_leaves_nothing(svbrdf_bundle, mon
     inputs = [s.name for s in g2.interface.items_tree if s.item_type == 'SOCKET' and s.in_out == 'INPUT']
     assert inputs[:8] == ["UV", "Tiling", "Strength", "Tint", "UV Scale", "Pixel Size", "Pixel Angle", "Filter Bias"]
     textures = [n for n in g2.nodes if n.bl_idname == "ShaderNodeTexImage"]
-    # Per level: 4 table + 4 ambient taps, ρ, 3 frame axes, 4 parameters per lobe; two levels, shared by both outputs.
-    assert len(textures) == 2 * (8 + 4 + 4 * 2)
+    # 4 table + 4 ambient taps, ρ, 3 frame axes, 4 parameters per lobe of the one (dithered) level, shared by both
+    # outputs.
+    assert len(textures) == 8 + 4 + 4 * 2
     assert {n.interpolation for n in textures} == {'Closest'}, "never Blender's (mipmapped) Linear sampling"
 
     def broken(*args, **kwargs):

@@ -127,7 +127,7 @@ def test_mipmap_reads_are_texel_reads_of_two_levels_blended():
     blocks = full.reshape(4, 2, 4, 2, 4).mean(axis=(1, 3))
     iy, ix = np.floor(uv[..., 1] * 4).astype(int), np.floor(uv[..., 0] * 4).astype(int)
     np.testing.assert_allclose(lev1, blocks[iy, ix], atol=1e-5)
-    half = model.lookup(uv, l, v, interpolation="mipmap", lod=1.25)
+    half = model.lookup(uv, l, v, interpolation="trilinear", lod=1.25)
     lev2 = model.lookup(uv, l, v, interpolation="mipmap", lod=2.0)
     np.testing.assert_allclose(half, 0.75 * lev1 + 0.25 * lev2, atol=1e-6)
     # Per-pixel directions and levels give the same as one direction and level at a time.

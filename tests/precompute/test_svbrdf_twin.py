@@ -194,9 +194,14 @@ def test_level_blend_is_linear_in_lambda_and_exact_at_integers(model):
         k = int(lam)
         for a, b in zip(got, levels[k]):
             np.testing.assert_allclose(a, b, atol=1e-12)
-    got = model.lookup(uv, l, v, 1.25)
+    got = model.lookup(uv, l, v, 1.25, blend=True)
     for a, b0, b1 in zip(got, levels[1], levels[2]):
         np.testing.assert_allclose(a, 0.75 * b0 + 0.25 * b1, atol=1e-12)
+    # What the node group reads: one of the two levels per entry, level 2 on about a quarter of them.
+    got = model.lookup(uv, l, v, 1.25)
+    two = np.all(np.isclose(got[0], levels[2][0], atol=1e-12), axis=-1)
+    one = np.all(np.isclose(got[0], levels[1][0], atol=1e-12), axis=-1)
+    assert (one | two).all() and 0.0 < (two & ~one).mean() < 0.5
     # λ beyond the coarsest level is the coarsest level; below 0 level 0.
     np.testing.assert_allclose(model.lookup(uv, l, v, 7.0)[0], levels[-1][0], atol=1e-12)
     np.testing.assert_allclose(model.lookup(uv, l, v, -3.0)[0], levels[0][0], atol=1e-12)

@@ -139,7 +139,7 @@ def test_mip_level_by_footprint_mixes_two_levels():
     t, depth = pts[:, :2], pts[:, 2] / 0.5
     f1 = volshade._sample_slices(fields[1], t, depth, "linear")
     f2 = volshade._sample_slices(fields[2], t, depth, "linear")
-    r15 = volshade.shade(vol, pts, light, view, materials=MATS, footprint=2 ** 1.5, spacing=0.25)
+    r15 = volshade.shade(vol, pts, light, view, materials=MATS, footprint=2 ** 1.5, spacing=0.25, level_dither=False)
     a1 = 1 - (1 - f1[0, 3]) ** (0.25 * 2)
     a2 = 1 - (1 - f2[0, 3]) ** (0.25 * 1)
     assert r15.level[0] == pytest.approx(1.5)
@@ -150,6 +150,15 @@ def test_mip_level_by_footprint_mixes_two_levels():
     sw = volshade.shadow_weights(light[None], vol.directions, 4)[0] @ f[0, 12:44]
     expect = banks(g, light, view, f[0, 4:7], f[0, 7], f[0, 8], 2.4) * sw
     np.testing.assert_allclose(r15.radiance[0], expect, rtol=1e-5)
+    # What the material does: one level per voxel column of level 2, level 2 on about half of them at λ = 1.5.
+    grid = np.stack(np.meshgrid((np.arange(32) + 0.5) / 32, (np.arange(32) + 0.5) / 32), -1).reshape(-1, 2)
+    many = np.concatenate([grid, np.full((len(grid), 1), 0.2)], axis=1)
+    kw = dict(materials=MATS, footprint=2 ** 1.5, spacing=0.25, interpolation="closest")
+    dithered = volshade.shade(vol, many, light, view, **kw).opacity
+    one, two = (volshade.shade(vol, many, light, view, **{**kw, "footprint": 2.0 ** k}).opacity for k in (1, 2))
+    is_two = np.isclose(dithered, two) & ~np.isclose(one, two)
+    assert (np.isclose(dithered, one) | np.isclose(dithered, two)).all()
+    assert 0.35 < is_two.sum() / (~np.isclose(one, two)).sum() < 0.65
 
 
 def test_two_row_stripe_chart_colours_loops_by_their_row_and_legs_by_the_next():
