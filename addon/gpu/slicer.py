@@ -52,7 +52,7 @@ class DrawSettings:
     opacity_scale : float
         Multiplies the volume's opacity.
     mipmaps : bool
-        Read the volume's mip levels by the pixel's footprint (two mixed); off: level 0 only.
+        Read the volume's mip levels by the pixel's footprint (two mixed; knitwear too); off: level 0 only.
     """
 
     planes: int = 250
@@ -97,7 +97,7 @@ class SlicedVolume:
         built with ``precompute.slicing.mips.rgba_levels``) or its levels, level 0 first (e.g. a knit
         volume's own); at most ``shaders.MAX_LEVELS`` are uploaded.
     knit : KnitTextures, optional
-        Instead of ``rgba``: the knitwear model's textures (level 0), with ``depth_voxels`` their Z.
+        Instead of ``rgba``: the knitwear model's textures (all levels packed), with ``depth_voxels`` level 0's Z.
     """
 
     def __init__(self, prisms: slicing.Prisms, rgba=None, *, knit=None, depth_voxels: int = None):
@@ -119,6 +119,11 @@ class SlicedVolume:
         thickness = np.linalg.norm(prisms.top - prisms.base, axis=2).mean()
         #: Thickness of one voxel layer in world units: the opacity of a voxel is meant for this step.
         self.voxel_step = float(thickness) / self.depth_voxels
+
+    @property
+    def level_count(self) -> int:
+        """Mip levels the fragment program can read: the RGBA levels uploaded, or the knit textures' packed ones."""
+        return self.knit.levels if self.knit is not None else len(self.levels)
 
     @property
     def fragment(self) -> str:
@@ -209,7 +214,7 @@ class SlicedVolume:
             "view_projection": view_projection,
             "plane": (*stack.normal, 0.0),
             "stack": (float(stack.offsets[0]), stack.spacing, float(settings.reject),
-                      float(len(self.levels) if settings.mipmaps else 1)),
+                      float(self.level_count if settings.mipmaps else 1)),
             "shade": (float(settings.opacity_scale), float(step_ratio), float(settings.ambient),
                       float(settings.shading)),
             "light": (*light, 1.0 if scene_depth is not None else 0.0),
