@@ -11,6 +11,13 @@ indirect light interpolated between the scatter regions
 (``scatter_regions.exr``) with normalized cosine-power weights, per unit
 macro irradiance and scaled by ``max(l_z, 0)`` (0 below the horizon).
 
+Sampling (issue 16): *Linear* is level 0 only — four *Closest* taps at
+``UV · Tiling`` blended bilinearly (:func:`level0_taps`, the twin's
+``"linear"``); the ellipse maps and the scatter atlas are *Closest*. No
+hardware mip level: on a draped garment those left white speckles (the
+coarsest level on every tile border, where ``fract`` jumps; elsewhere
+footprint-averaged albedo under each texel's own shadow ellipse).
+
 Cost (issue 16, ``docs/method.md`` "What the cloth materials cost"): every
 map is sampled once for both outputs, and what does not depend on the
 light — the view terms of the lobe, the ellipse axes divided by their radii,
@@ -66,7 +73,8 @@ def build(bundle, images: dict, *, name: str | None = None, interpolation: str =
     name : str, optional
         Group name (default :func:`group_name`).
     interpolation : {'Linear', 'Closest'}
-        Sampling of the normal, material and scatter maps.
+        Sampling of the normal, material and lobe maps ('Linear': bilinear on level 0 from four
+        Closest taps, :func:`level0_taps`); the scatter atlas is always Closest.
     ellipse_interpolation : {'Closest', 'Linear'}
         Sampling of the ellipse maps (Closest: each texel's own ellipse).
     per_light : bool, optional
@@ -84,11 +92,18 @@ def build(bundle, images: dict, *, name: str | None = None, interpolation: str =
                      output=("Albedo", 'NodeSocketColor')) as cg:
         tree, g, gi, go, geo, T, B, N, t = cg.tree, cg.g, cg.inputs, cg.outputs, cg.geometry, cg.T, cg.B, cg.N, cg.tile
 
-        def tex(fname, interp=interpolation):
-            return g.texture(images[fname], t, interpolation=interp, label=fname)
+        # The maps repeat (REPEAT wraps), so they are read at UV · Tiling itself, not at fract(UV · Tiling),
+        # and 'Linear' is a bilinear blend of four Closest taps on level 0 (no hardware mip level: issue 16).
+        repeat = unwrapped_tile(t)
+        taps = level0_taps(g, repeat, bundle.tile["resolution"]) if interpolation == 'Linear' else None
+
+        def tex(fname, interp=interpolation, alpha=False):
+            if interp == 'Linear' and taps is not None:
+                return bilinear(g, images[fname], taps, label=fname, alpha=alpha)
+            return g.texture(images[fname], repeat, interpolation=interp, label=fname)
 
         nrm, _ = tex(prods["normals"]["file"])
-        mat, ks = tex(prods["material"]["file"])
+        mat, ks = tex(prods["material"]["file"], alpha=True)
         lobe_map, _ = tex(prods["material"]["lobe_file"])
         e0, _ = tex(prods["shadow_ellipses"]["files"][0], ellipse_interpolation)
         e1, _ = tex(prods["shadow_ellipses"]["files"][1], ellipse_interpolation)
@@ -110,7 +125,9 @@ def build(bundle, images: dict, *, name: str | None = None, interpolation: str =
         # Everything of the lobe that does not depend on the light, once (not per light).
         view_terms = (n, g.scale(v, -1.0), ndv, g.mul(ndv, 2.0), g.mul(g.mul(ks, norm), vmask), exponent, blinn,
                       lambert)
-        scatter = _scatter_setup(g, bundle, images, t, interpolation)
+        # The scatter atlas is read with Closest: with Linear, the jump of its cell coordinate at every tile border
+        # picked a coarse mip level over the whole atlas there (issue 16); indirect light varies slowly.
+        scatter = _scatter_setup(g, bundle, images, t, 'Closest')
         ellipses = _ellipse_setup(g, e0, e1, gi.outputs["Shadow Softness"])
         e_data = (T, B, N, view_terms, ellipses, scatter)
 
@@ -128,6 +145,55 @@ def build(bundle, images: dict, *, name: str | None = None, interpolation: str =
         tree.links.new(g.emission(g.vadd(g.vmul(rad, tint), ambient)), go.inputs["Key Light"])
         tree.links.new(albedo, go.inputs["Albedo"])
     return tree
+
+
+def unwrapped_tile(t):
+    """UV · Tiling, the continuous coordinate behind the tile coordinate ``t`` of ``groups.tile_coordinate``.
+
+    ``t`` is ``fract(UV · Tiling) · (1, 1, 0)``; the product before ``fract`` is reused (no node repeats
+    another's computation). A texture read at it with REPEAT gives the same texel as at ``t``, but its
+    screen-space derivatives have no jump at the tile borders, so the hardware's mip level is the
+    footprint's there too; at ``fract(·)`` the jump of one tile width across a pixel selected the coarsest
+    level on every border pixel: the averaged, flat, unshadowed texel that showed as white speckles on the
+    draped garment.
+    """
+    fract = t.node.inputs[0].links[0].from_node
+    assert fract.bl_idname == "ShaderNodeVectorMath" and fract.operation == 'FRACTION', fract.bl_idname
+    return fract.inputs[0].links[0].from_socket
+
+
+def level0_taps(g: Graph, coord, resolution):
+    """The four texel centres around ``coord`` on a map of ``resolution`` (rows, cols): [(vector, weight)] × 4.
+
+    ``precompute.shading.sampling.sample(..., "linear")``: c = coord · (W, H) − ½, i₀ = ⌊c⌋, f = c − i₀;
+    tap (i₀ + δ + ½)/(W, H) for δ ∈ {0, 1}², weights the bilinear ones. Read with *Closest* (a texel centre
+    lies inside its texel; REPEAT wraps) the blend is Linear on level 0 without hardware mip levels: the
+    mip level a pixel's derivatives pick averaged the albedo, normals and lobes over a footprint while the
+    shadow ellipses stayed each texel's own, which left cream texels on blue yarns (the sparkle of issue 16)
+    and less contrast than Cycles (which samples level 0). Antialiasing comes from the render samples, as
+    in Cycles.
+    """
+    rows, cols = (int(x) for x in resolution)
+    size = (float(cols), float(rows), 0.0)
+    c = g.vmath('MULTIPLY_ADD', coord, size, (-0.5, -0.5, 0.0))
+    i0 = g.vmath('FLOOR', c)
+    fx, fy, _ = g.separate(g.vmath('SUBTRACT', c, i0))
+    base = g.vmath('MULTIPLY_ADD', i0, (1.0 / cols, 1.0 / rows, 0.0), (0.5 / cols, 0.5 / rows, 0.0))
+    gx, gy = g.sub(1.0, fx), g.sub(1.0, fy)
+    return [(base, g.mul(gx, gy)), (g.vadd(base, (1.0 / cols, 0.0, 0.0)), g.mul(fx, gy)),
+            (g.vadd(base, (0.0, 1.0 / rows, 0.0)), g.mul(gx, fy)),
+            (g.vadd(base, (1.0 / cols, 1.0 / rows, 0.0)), g.mul(fx, fy))]
+
+
+def bilinear(g: Graph, image, taps, *, label: str = "", alpha: bool = False):
+    """Σ_k w_k · image(tap_k) read with Closest at :func:`level0_taps`: (colour, alpha or None) sockets."""
+    col = acc = None
+    for k, (uv, w) in enumerate(taps):
+        c, a = g.texture(image, uv, interpolation='Closest', label=f"{label} {k}")
+        col = g.scale(c, w) if col is None else g.vmath('MULTIPLY_ADD', c, w, col)
+        if alpha:
+            acc = g.mul(a, w) if acc is None else g.math('MULTIPLY_ADD', a, w, acc)
+    return col, acc
 
 
 def _scatter_setup(g: Graph, bundle, images, t, interpolation):

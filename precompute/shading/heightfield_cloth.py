@@ -22,7 +22,8 @@ Per pixel with garment UV ``uv``:
   light from below cannot reach the top of a heightfield, and near the
   horizon the per-texel ellipses no longer shadow the bump normals that face
   the light, so without h the direct term would jump at the horizon);
-* indirect light from the scatter regions:
+* indirect light from the scatter regions (the atlas read with ``"closest"``
+  whatever ``interpolation`` is, as the node group does):
   ``I = max(l_z, 0) · Σ_k w_k(l) I_k / c_k,z`` with normalized cosine-power
   weights (``scatter_regions.map_weights``), 0 at and below the horizon;
 * radiance ``L = tint · (E · (f · max(n·l, 0) · σ + I) + ambient · albedo)``
@@ -40,7 +41,7 @@ import numpy as np
 
 from ..core.errors import BundleError
 from ..transport.scatter_regions import map_weights
-from .sampling import sample, sample_extend, tile_coordinates, unit
+from .sampling import sample, sample_extend, tile_coordinates, units
 
 #: Default width of the soft edge of the ellipse test (in units of q).
 DEFAULT_SOFTNESS = 0.05
@@ -118,9 +119,11 @@ class HeightfieldCloth:
         """Linear RGB radiance (...,3) float64 at garment UVs ``uv`` (...,2).
 
         ``light`` and ``view`` are directions in the tangent frame of the UV
-        map (normalized here); ``irradiance`` is E (RGB).
+        map (normalized here): (3,) for all pixels or (...,3) per pixel (a
+        garment's own frames, ``tests/addon/test_garment_seams.py``);
+        ``irradiance`` is E (RGB): (3,) or (...,3).
         """
-        l, v = unit(light), unit(view)
+        l, v = units(light), units(view)
         t = tile_coordinates(uv, tiling)
         pick = lambda img: sample(np.asarray(img, dtype=np.float64), t, interpolation)  # noqa: E731
         nr = pick(self.normals)
@@ -130,25 +133,29 @@ class HeightfieldCloth:
         ks = pick(self.specular[..., None])[..., 0]
         ex = pick(self.exponent[..., None])[..., 0]
         bl = pick(self.blinn[..., None])[..., 0]
-        ndl, ndv, ldv = n @ l, n @ v, float(l @ v)
+        ndl, ndv, ldv = np.sum(n * l, -1), np.sum(n * v, -1), np.sum(l * v, -1)
         f = albedo / np.pi * (ndv > 0)[..., None] + (ks * lobe(ndl, ndv, ldv, ex, bl))[..., None]
         sigma = ellipse_shadow(pick(self.ellipse0), pick(self.ellipse1), l, softness)
         direct = f * (np.maximum(ndl, 0.0) * sigma)[..., None]
         total = direct
         if indirect and self.scatter is not None:
-            total = total + self.indirect(t, l, interpolation)
+            total = total + self.indirect(t, l, "closest")  # the node group reads the atlas with Closest
         e = np.asarray(irradiance, dtype=np.float64)
         return np.asarray(tint, dtype=np.float64) * (e * total + np.asarray(ambient, dtype=np.float64) * albedo)
 
     def indirect(self, t: np.ndarray, light: np.ndarray, interpolation: str = "closest") -> np.ndarray:
-        """``max(l_z, 0) · Σ_k w_k(l) I_k / c_k,z`` at tile coordinates t (...,2) → (...,3) float64."""
-        w = map_weights(light, self.centres, self.exponent_regions)
+        """``max(l_z, 0) · Σ_k w_k(l) I_k / c_k,z`` at tile coordinates t (...,2) → (...,3) float64.
+
+        ``light``: a unit direction (3,) or one per tile coordinate (...,3).
+        """
+        w = map_weights(light, self.centres, self.exponent_regions)[..., None]  # (K,1) or (...,K,1)
         h, wd = self.shape
         # The atlas is clamped half a texel inside each tile, as in the node group.
         tc = np.stack([np.clip(t[..., 0], 0.5 / wd, 1 - 0.5 / wd), np.clip(t[..., 1], 0.5 / h, 1 - 0.5 / h)], -1)
         out = 0.0
-        for k, wk in enumerate(w):
-            if wk > 0:
+        for k in range(len(self.centres)):
+            wk = w[..., k, :]
+            if np.any(wk > 0):
                 img = self.scatter[k].astype(np.float64)
                 val = sample(img, tc, interpolation) if interpolation == "closest" else sample_extend(img, tc)
                 out = out + wk * val
@@ -159,7 +166,7 @@ def lobe(ndl, ndv, ldv, exponent, blinn) -> np.ndarray:
     """Normalized Phong (blinn=0) / Blinn–Phong (blinn=1) lobe without ks, as the nodes compute it."""
     ndl, ndv = np.asarray(ndl, np.float64), np.asarray(ndv, np.float64)
     c_ph = 2.0 * ndl * ndv - ldv
-    c_bl = (ndl + ndv) / np.sqrt(max(2.0 + 2.0 * ldv, 1e-12))
+    c_bl = (ndl + ndv) / np.sqrt(np.maximum(2.0 + 2.0 * np.asarray(ldv, np.float64), 1e-12))
     c = c_ph + (c_bl - c_ph) * blinn
     norm = (exponent + 2.0) / (2 * np.pi) + ((exponent + 8.0) / (8 * np.pi) - (exponent + 2.0) / (2 * np.pi)) * blinn
     return norm * np.maximum(c, 0.0) ** exponent * ((ndl > 0) & (ndv > 0))
@@ -177,14 +184,18 @@ def horizon(lz, width: float = HORIZON_WIDTH):
 
 
 def ellipse_shadow(e0: np.ndarray, e1: np.ndarray, light: np.ndarray, softness: float = DEFAULT_SOFTNESS):
-    """Soft ellipse test of eqs. 6.1–6.3 times :func:`horizon` for a light in the tangent frame → (...) in [0, 1]."""
-    dx = light[0] - e0[..., 0]
-    dy = light[1] - e0[..., 1]
+    """Soft ellipse test of eqs. 6.1–6.3 times :func:`horizon` for a light in the tangent frame → (...) in [0, 1].
+
+    ``light``: (3,) or (...,3), one per texel read.
+    """
+    light = np.asarray(light, dtype=np.float64)
+    dx = light[..., 0] - e0[..., 0]
+    dy = light[..., 1] - e0[..., 1]
     ax, ay = e1[..., 0], e1[..., 1]
     lx = ax * dx + ay * dy
     ly = -ay * dx + ax * dy
     r1 = np.maximum(e0[..., 2] ** 2, 1e-12)
     r2 = np.maximum(e1[..., 2] ** 2, 1e-12)
     q = 1.0 - lx * lx / r1 - ly * ly / r2
-    return np.clip(q / softness + 0.5, 0.0, 1.0) * horizon(light[2])
+    return np.clip(q / softness + 0.5, 0.0, 1.0) * horizon(light[..., 2])
 

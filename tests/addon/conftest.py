@@ -157,3 +157,13 @@ def operator_registered(idname: str) -> bool:
 @pytest.fixture(scope="session")
 def is_registered():
     return operator_registered
+
+
+def bake_jersey_volume(out: Path, size=(32, 32, 8), shadow_directions: int = 8) -> Path:
+    """``python -m precompute volume`` on the jersey-wool preset into ``out`` (a small knit volume bundle)."""
+    import subprocess
+    r = subprocess.run([sys.executable, "-m", "precompute", "volume", str(REPO / "presets" / "jersey-wool.toml"),
+                        "--out", str(out), "--size", *map(str, size), "--shadow-directions", str(shadow_directions),
+                        "--shadow-rays", "8", "--quiet"], cwd=REPO, capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    return out

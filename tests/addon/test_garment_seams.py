@@ -27,6 +27,14 @@ same group read on level 0 with its texture nodes switched to Linear
 (hardware mip levels from the ``fract`` and cell jumps: the sampling
 before issue 16) fails the same comparison.
 
+The heightfield cloth (tiny weave, Tiling 6: a 16-texel tile over about 8
+pixels) on the same panel: per pixel against
+``HeightfieldCloth.shade`` with the garment's per-pixel light and view
+directions and irradiance, region means, the tile-border pixels, and
+"sparkle" (the share of pixels brighter than their 3 × 3 median by more than
+0.08, no more than the twin's); the maps read at ``fract(UV · Tiling)`` (the
+wiring before issue 16, white speckles on the borders) fail them.
+
 ``LOOMLIGHT_DOC_IMAGES=1`` also writes the difference image to
 ``docs/images/garment-btf-eevee-vs-twin.png``.
 """
@@ -208,9 +216,9 @@ def srgb(x):
     return to_srgb(x)
 
 
-def border_pixels(p):
+def border_pixels(p, tiling=TILING):
     """Pixels whose tile coordinate is within about half a pixel of a tile border (where a seam would be)."""
-    t = np.mod(p["uv"][..., :2] * TILING, 1.0)
+    t = np.mod(p["uv"][..., :2] * tiling, 1.0)
     return (np.minimum(t, 1.0 - t) < 0.06).any(axis=-1)
 
 
@@ -308,10 +316,7 @@ def test_draped_garment_matches_the_twin_without_seams_and_cycles(btf_bundle, tm
     scene.cycles.use_denoising = False
     scene.render.filter_size = 1.5
     cycles = render_layers(tmp_path / "btf-cycles.exr")["Combined"][..., :3]
-    blocks = lambda x: np.array([[srgb(x)[i:i + 8, j:j + 8][mask[i:i + 8, j:j + 8]].mean()  # noqa: E731
-                                  if mask[i:i + 8, j:j + 8].sum() > 32 else np.nan
-                                  for j in range(0, SIZE, 8)] for i in range(0, SIZE, 8)])
-    bc, be = blocks(cycles), blocks(key_render)
+    bc, be = region_means(cycles, mask), region_means(key_render, mask)
     block_diff = np.nanmax(np.abs(bc - be)) * 255
     print(f"Cycles vs EEVEE key light: largest 8×8 block mean difference {block_diff:.2f}/255")
     assert block_diff < 6.0
@@ -331,3 +336,127 @@ def test_draped_garment_matches_the_twin_without_seams_and_cycles(btf_bundle, tm
     _, o = report("garment, hardware Linear on level 0 (the old sampling)", old,
                   twin(p, model, lights, camera, interpolation="linear"), mask, border)
     assert o["mean"] > 10.0 * s["mean"] and o["above3"] > 0.3, "the comparison sees the old artefact"
+
+
+# -- the heightfield cloth on the same panel ----------------------------------------------------------------
+
+
+#: Tiling of the heightfield cloth: a 16-texel tile spans about 8 pixels (minified: hardware mip levels would
+#: show; the group reads level 0 as the twin does).
+HF_TILING = TILING
+
+
+@pytest.fixture(scope="module")
+def heightfield_bundle(source_addon, tmp_path_factory):
+    return _cloth.bake_tiny(tmp_path_factory.mktemp("garment_heightfield"))
+
+
+def heightfield_twin(p, model, lights, *, key_light=None):
+    """The heightfield twin (``HeightfieldCloth.shade``, bilinear) at every pixel: per light with its shadow
+    (the probes' lights), or the key light (no shadows)."""
+    from loomlight.precompute.shading import local_light
+
+    frame = tangent_frame(p)
+    ok = p["uv"][..., 3] > 0.5
+    safe = lambda d: np.where(ok[..., None], d, (0.0, 0.0, 1.0))  # noqa: E731 - background pixels
+    view = safe(to_tangent(p["inc"][..., :3], frame))
+    if key_light is None:
+        terms = [(p[(ob.name, "direction")], p[(ob.name, "irradiance")]) for ob in lights]
+    else:
+        m = key_light.matrix_world
+        terms = [local_light(key_light.data.type, key_light.data.energy, key_light.data.color,
+                             np.array(m.translation), np.array(m.col[2][:3]), p["pos"][..., :3])]
+    total = model.shade(p["uv"][..., :2], view, view, (0.0,) * 3, tiling=HF_TILING, ambient=(AMBIENT,) * 3,
+                        interpolation="linear")  # the ambient term alone
+    for l, e in terms:
+        total = total + model.shade(p["uv"][..., :2], safe(to_tangent(l, frame)), view, e, tiling=HF_TILING,
+                                    interpolation="linear")
+    return total
+
+
+def sparkle(image, mask, step=0.08):
+    """Share of ``mask`` pixels brighter (sRGB luminance) than their 3 × 3 neighbourhood median by > ``step``."""
+    lum = srgb(image).mean(axis=-1)
+    pad = np.pad(lum, 1, mode="edge")
+    h, w = lum.shape
+    med = np.median(np.stack([pad[i:i + h, j:j + w] for i in range(3) for j in range(3)]), axis=0)
+    return float(((lum - med) > step)[mask].mean())
+
+
+def region_means(image, mask, cell=8):
+    """(SIZE/cell)² sRGB means of the cells with more than half their pixels in ``mask`` (NaN elsewhere)."""
+    x = srgb(image).mean(axis=-1)
+    return np.array([[x[i:i + cell, j:j + cell][mask[i:i + cell, j:j + cell]].mean()
+                      if mask[i:i + cell, j:j + cell].sum() > cell * cell // 2 else np.nan
+                      for j in range(0, SIZE, cell)] for i in range(0, SIZE, cell)])
+
+
+def heightfield_checks(label, render, ref, mask, border):
+    _, s = report(label, render, ref, mask, border)
+    s["sparkle"], s["sparkle_twin"] = sparkle(render, mask), sparkle(ref, mask)
+    s["regions"] = float(np.nanmax(np.abs(region_means(render, mask) - region_means(ref, mask)))) * 255
+    print(f"{label}: sparkle {100 * s['sparkle']:.2f}% (twin {100 * s['sparkle_twin']:.2f}%), largest 8×8 region "
+          f"difference {s['regions']:.2f}/255")
+    return s
+
+
+def test_draped_heightfield_cloth_has_no_sparkle_and_matches_the_twin(heightfield_bundle, tmp_path):
+    """The heightfield cloth (per-light, both lights with shadows) on the draped panel against its twin.
+
+    The white speckles of the EEVEE render (issue 16) came from hardware mip levels: on the tile borders, where
+    ``fract(UV · Tiling)`` jumps, the coarsest; elsewhere a footprint average of the albedo, normals and lobes
+    under each texel's own (Closest) shadow ellipse. The group now reads level 0 bilinearly from Closest taps at
+    UV · Tiling (and the scatter atlas with Closest). The same group wired the old way (hardware Linear at
+    the ``fract`` coordinate) must fail the checks the fix passes."""
+    from loomlight.addon.nodes import heightfield_cloth, materials
+    from loomlight.precompute import bundle
+    from loomlight.precompute.shading import HeightfieldCloth
+
+    parts = garment_scene()
+    lights = parts["lights"]
+    p = garment_passes(parts, tmp_path)
+    b = bundle.open(heightfield_bundle)
+    model = HeightfieldCloth.from_bundle(b)
+    mask, border = interior(p), border_pixels(p, HF_TILING)
+    assert (mask & border).sum() > 100
+    mat = materials.build_heightfield_material(b, bpy.context.scene, tiling=HF_TILING, use_lod=False,
+                                               uv_scale=(1.2, 1.2))
+    parts["garment"].data.materials.append(mat)
+    group = bpy.data.node_groups[heightfield_cloth.group_name(b.name)]
+    maps = [n for n in group.nodes if n.bl_idname == "ShaderNodeTexImage" and not n.label.startswith("scatter")]
+    assert len(maps) == 3 * 4 + 2, "normals, material, lobe: four Closest taps each; two ellipse maps"
+    render = render_layers(tmp_path / "hf-per-light.exr")["Combined"][..., :3]
+    ref = heightfield_twin(p, model, lights)
+    assert srgb(ref)[mask].mean() > 0.15, "the garment should be lit"
+    s = heightfield_checks(f"heightfield garment, per-light, {LIGHTS} lights", render, ref, mask, border)
+    # Measured (llvmpipe, Tiling 6): mean 2.6/255, 16 % above 3/255, 8×8 regions ≤ 3.5/255, sparkle as the
+    # twin's (11.8 % vs 11.5 %: at 1 sample the twin aliases as much), tile borders 5.6/255 vs 2.0/255 inside.
+    assert s["mean"] < 4.0 and s["above3"] < 0.25 and s["regions"] < 6.0
+    assert s["sparkle"] <= s["sparkle_twin"] + 0.01, "no pixels far brighter than their neighbours"
+    assert s["border"] < 3.5 * s["inner"] + 0.5, "tile borders: no speckles"
+    assert s["halves_render"] == pytest.approx(s["halves_twin"], rel=0.03)
+
+    # Key-light mode (the area light, no shadows): the same checks against its twin.
+    node = next(n for n in mat.node_tree.nodes if getattr(n, "node_tree", None) == group)
+    out = mat.node_tree.nodes["EEVEE Output"]
+    mat.node_tree.links.new(node.outputs["Key Light"], out.inputs["Surface"])
+    key = render_layers(tmp_path / "hf-key.exr")["Combined"][..., :3]
+    key_ref = heightfield_twin(p, model, lights, key_light=bpy.context.scene.objects[mat.loomlight.key_light])
+    k = heightfield_checks("heightfield garment, key light", key, key_ref, mask, border)
+    assert k["halves_render"] == pytest.approx(k["halves_twin"], rel=0.03)
+    assert k["mean"] < 4.0 and k["above3"] < 0.25 and k["regions"] < 6.0
+    assert k["sparkle"] <= k["sparkle_twin"] + 0.01 and k["border"] < 3.5 * k["inner"] + 0.5
+    mat.node_tree.links.new(node.outputs["Per-Light"], out.inputs["Surface"])
+
+    # The old wiring: the maps read at fract(UV · Tiling).
+    fract = next(n for n in group.nodes if n.bl_idname == "ShaderNodeVectorMath" and n.operation == 'FRACTION')
+    tile = fract.outputs[0].links[0].to_node.outputs[0]
+    for n in maps:  # each bilinear's four taps read the same Linear value (weights sum to 1)
+        group.links.new(tile, n.inputs["Vector"])
+        if not n.label.startswith("ellipse"):
+            n.interpolation = 'Linear'
+    old = render_layers(tmp_path / "hf-old.exr")["Combined"][..., :3]
+    o = heightfield_checks("heightfield garment, maps at fract(UV · Tiling) (before issue 16)", old, ref, mask, border)
+    # Measured: mean 16.8/255, 71 % above 3/255, tile borders 29.5/255 (14.0/255 inside).
+    assert o["mean"] > 4.0 * s["mean"] and o["above3"] > 0.5, "the checks see the old sampling"
+    assert o["border"] > 3.0 * s["border"], "the checks see the old speckles on the tile borders"

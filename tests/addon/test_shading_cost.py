@@ -147,8 +147,9 @@ def test_each_map_is_sampled_once_and_one_set_of_light_nodes(tiny_bundle):
     regions = len(b.products["scatter_regions"]["centres"])
     assert regions > 1, "the tiny preset has scatter regions (the per-region budget is checked)"
     taps = [n for n in tree.nodes if n.bl_idname == "ShaderNodeTexImage"]
-    # normals, material, lobe, two ellipse maps, one tap per scatter region: none per light or per output.
-    assert len(taps) == 5 + regions
+    # normals, material, lobe (four Closest taps each: level-0 bilinear, issue 16), two ellipse maps, one tap
+    # per scatter region: none per light or per output.
+    assert len(taps) == 3 * 4 + 2 + regions
     assert len({(n.image.name, n.inputs["Vector"].links[0].from_node.name) for n in taps}) == len(taps)
 
 
@@ -168,7 +169,8 @@ def test_one_light_costs_only_what_depends_on_it(tiny_bundle):
                    if link.from_node == gi and link.from_socket.name.startswith("Key ")}
     key = downstream(tree, key_sources) | key_sources
     assert abs(len(key) - len(per_light)) <= 30
-    assert len(tree.nodes) < len(per_light) + len(key) + 120, "the light-independent part is shared"
+    # (+ 150: the level-0 bilinear taps of three maps, issue 16, are part of the light-independent nodes)
+    assert len(tree.nodes) < len(per_light) + len(key) + 150, "the light-independent part is shared"
 
 
 def test_second_apply_in_a_new_file_loads_the_cache_and_writes_nothing(tiny_bundle, tmp_path, monkeypatch):

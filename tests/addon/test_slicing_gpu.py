@@ -320,15 +320,8 @@ def _march_knit(shade, volume, materials, mapping, origins, direction, far, step
 def knit_bundle(source_addon, tmp_path_factory):
     """`python -m precompute volume` on the jersey-wool preset: a 32 × 32 × 4 knit volume in 6 levels, 8 shadow
     directions (two RGBA groups), its own chart."""
-    import subprocess
-    import sys
-    from tests.addon.conftest import REPO
-    out = tmp_path_factory.mktemp("knit") / "knit.loom"
-    r = subprocess.run([sys.executable, "-m", "precompute", "volume", str(REPO / "presets" / "jersey-wool.toml"),
-                        "--out", str(out), "--size", "32", "32", "4", "--shadow-directions", "8",
-                        "--shadow-rays", "8", "--quiet"], cwd=REPO, capture_output=True, text=True, timeout=300)
-    assert r.returncode == 0, r.stderr
-    return out
+    from tests.addon.conftest import bake_jersey_volume
+    return bake_jersey_volume(tmp_path_factory.mktemp("knit") / "knit.loom", size=(32, 32, 4))
 
 
 def test_a_baked_knit_volume_bundle_slices_with_the_knitwear_model(gpu_modules, knit_bundle):

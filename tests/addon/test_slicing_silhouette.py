@@ -15,26 +15,18 @@ through (coverage below the reference's by more than 0.25) is measured for
 * the hardware slicing algorithm with the bundle's levels.
 """
 
-import subprocess
-import sys
-
 import bpy
 import numpy as np
 import pytest
 
-from tests.addon.conftest import REPO
+from tests.addon.conftest import bake_jersey_volume
 
 TU = 8.0
 
 
 @pytest.fixture(scope="module")
 def jersey(source_addon, tmp_path_factory):
-    out = tmp_path_factory.mktemp("silhouette") / "jersey.loom"
-    r = subprocess.run([sys.executable, "-m", "precompute", "volume", str(REPO / "presets" / "jersey-wool.toml"),
-                        "--out", str(out), "--size", "32", "32", "8", "--shadow-directions", "8",
-                        "--shadow-rays", "8", "--quiet"], cwd=REPO, capture_output=True, text=True, timeout=300)
-    assert r.returncode == 0, r.stderr
-    return out
+    return bake_jersey_volume(tmp_path_factory.mktemp("silhouette") / "jersey.loom")
 
 
 @pytest.mark.slow
