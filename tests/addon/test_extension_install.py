@@ -84,7 +84,9 @@ def test_zip_contents(built_zip, build_tool):
     for n in names:
         top = n.split("/")[0]
         assert top not in ("tests", "docs", "tools", ".ci", "dist", "out", "Makefile", "pytest.ini") and not top.startswith(".")
-        assert "__pycache__" not in n and not n.endswith(".pyc") and ".loom" not in n and not top.startswith("requirements")
+        assert "__pycache__" not in n and not n.endswith(".pyc") and not top.startswith("requirements")
+        # Bundles only as the asset library's (assets/bundles/, packed where `make assets` was run).
+        assert ".loom" not in n or n.startswith("assets/bundles/"), n
     # Blender's validator accepts it (the build ran it too; here it is asserted).
     tool = build_tool.find_blender_ext()
     proc = subprocess.run([sys.executable, str(tool), "validate", str(built_zip)], capture_output=True, text=True)

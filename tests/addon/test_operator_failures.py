@@ -414,10 +414,20 @@ def test_set_knit_chart_refuses_a_bundle_without_a_knit_volume(cloth_scene, resu
     assert "volume" in fails(results, "set_knit_chart").lower()
 
 
+def test_fit_cloth_asset_refuses_without_garments_or_library_materials(cloth_scene, results):
+    plane = bpy.context.active_object
+    for obj in bpy.context.selected_objects:
+        obj.select_set(False)
+    assert "select the garments" in fails(results, "fit_cloth_asset")
+    plane.select_set(True)                        # a material of apply_material: already fitted, not from the library
+    assert "no material from the Loomlight Cloth asset library" in fails(results, "fit_cloth_asset")
+
+
 def test_every_operator_has_failure_cases(operator_classes):
     tried = {"loomlight.load_bundle", "loomlight.apply_material", "loomlight.remove_material", "loomlight.bake",
              "loomlight.rebake", "loomlight.bake_heightfield", "loomlight.add_heightfield", "loomlight.add_weave",
-             "loomlight.add_knit", "loomlight.check_volume", "loomlight.render_slices", "loomlight.set_knit_chart"}
+             "loomlight.add_knit", "loomlight.check_volume", "loomlight.render_slices", "loomlight.set_knit_chart",
+             "loomlight.fit_cloth_asset"}
     assert set(operator_classes) <= tried, f"no failure cases for {sorted(set(operator_classes) - tried)}"
 
 
