@@ -62,4 +62,5 @@ nav:
       - Architecture: architecture.md
       - Reliability: reliability.md
       - Blender light units: blender-light-units.md
+      - Blender facts we measured: blender-facts.md
   - Benchmarks: benchmarks.md
