@@ -2,7 +2,7 @@
 
 Bakes the jersey-wool knit volume, draws the sleeve close-up of
 ``tests/addon/test_slicing_silhouette.py`` with the CPU reference, the
-hardware slicer and the add-on's shells (EEVEE), writes
+hardware slicer and the add-on's shells and marched layers (EEVEE), writes
 ``docs/images/slicing-silhouette.png`` and prints the see-through table:
 EEVEE shells, slicer, and the CPU shells for several layer counts with and
 without the view-angle compensation, at the view's mip level and at a
@@ -69,6 +69,7 @@ def main(out: Path) -> None:
         render.ensure_gpu()
         sliced = scene.slicer_render(path, sleeve, view)
         shells, layers = scene.shells_render(path, obj, sleeve)
+        marched, _ = scene.shells_render(path, obj, sleeve, marched=True)
     inside = ref[..., 3] > 0.5
     rows = ((np.arange(view.size) + 0.5) / view.size * 2 * view.half + view.centre[1] - view.half)
     rim = np.repeat((rows >= sleeve.radius)[:, None], view.size, axis=1)
@@ -82,7 +83,8 @@ def main(out: Path) -> None:
     print(f"view: {view.size}² px, silhouette {inside.sum()} px, of them {(rim & inside).sum()} beyond the surface")
     print("| method | see-through | at the rim | mean abs coverage error |")
     print("|---|---|---|---|")
-    r_shells = report(f"shells, EEVEE, {layers} layers (default)", shells[..., 3])
+    r_shells = report(f"shells, EEVEE, {layers} layers", shells[..., 3])
+    report(f"marched, EEVEE, {layers} layers on one surface (default)", marched[..., 3])
     r_slicer = report("slicer, hardware, 250 planes", sliced[..., 3])
     origins, direction = silhouette.ortho_rays(view.centre, view.forward, view.up, view.half, view.size, 2.0)
     lam = max(float(np.log2((2 * view.half / view.size) / (sleeve.length / TU / volume.shape[2]))), 0.0)

@@ -93,13 +93,16 @@ def setup_scene(view: View, sun_rotation=(50.0, 0.0, 30.0)):
     return cam
 
 
-def shells_render(bundle_path, obj, sleeve, layers: int | None = None) -> tuple:
+def shells_render(bundle_path, obj, sleeve, layers: int | None = None, marched: bool = False) -> tuple:
     """EEVEE render of the sleeve with the Knit Shells modifier and the Knit Volume material.
 
     Parameters
     ----------
     layers : int, optional
-        Shell layers; default the panel's default (what a user gets).
+        Layers K; default the panel's default (what a user gets).
+    marched : bool
+        False: K shell meshes, one layer each (thesis 9.2.2); True: one surface marching the K
+        layers (the panel's default *Layers As*).
 
     Returns
     -------
@@ -113,15 +116,16 @@ def shells_render(bundle_path, obj, sleeve, layers: int | None = None) -> tuple:
     bundle = _module("precompute.bundle")
     scene = bpy.context.scene
     b = bundle.open(bundle_path)
-    mat = knit_volume.build_volume_material(b, scene, tiling=tuple(sleeve.tiling),
-                                            uv_scale=(sleeve.length, 2 * np.pi * sleeve.radius))
-    obj.data.materials.clear()
-    obj.data.materials.append(mat)
     if layers is None:
         knit = knit_volume.knit_settings(scene)
         layers = int(knit.layers) if knit is not None else int(knit_shells.build_group().interface.items_tree[
             "Layers"].default_value)
-    knit_shells.ensure_modifier(obj, layers=layers, thickness=sleeve.thickness)
+    mat = knit_volume.build_volume_material(b, scene, tiling=tuple(sleeve.tiling),
+                                            uv_scale=(sleeve.length, 2 * np.pi * sleeve.radius),
+                                            steps=layers if marched else 1)
+    obj.data.materials.clear()
+    obj.data.materials.append(mat)
+    knit_shells.ensure_modifier(obj, layers=1 if marched else layers, thickness=sleeve.thickness)
     bpy.context.view_layer.update()
     with tempfile.TemporaryDirectory(prefix="loomlight-silhouette-") as tmp:
         rgba, _depth = _module("addon.gpu.render").render_eevee(scene, Path(tmp))

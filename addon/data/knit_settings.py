@@ -3,7 +3,9 @@
 Layers, thickness, vertex group and Two Pass go into the Knit Shells
 modifier when ``loomlight.apply_material(kind='VOLUME')`` adds it (edit
 them afterwards on the modifier, the panel shows them); the chart file and
-the diffuse form go into the material. A thickness of 0 takes the tile's:
+the diffuse form go into the material. *Layers As* decides where the K
+layers are: Marched (default) — one surface, the material marches K steps
+(the modifier gets 1 layer); Shells — K meshes of one layer each. A thickness of 0 takes the tile's:
 its world size along U × the volume's height over its width.
 
 No ``from __future__ import annotations``: Blender reads the annotations as objects.
@@ -20,11 +22,21 @@ DIFFUSE_ITEMS = (
 )
 
 
+METHOD_ITEMS = (
+    ('MARCH', "Marched", "One surface in the middle of the volume; the material steps through the K layers "
+                         "along the view ray in one fragment (fast: about the cost of one surface)"),
+    ('SHELLS', "Shells", "K concentric meshes, one layer each, blended inside first (thesis 9.2.2; "
+                         "K times the surfaces to shade)"),
+)
+
+
 class LoomlightKnitSettings(bpy.types.PropertyGroup):
     """Knit-volume defaults of a scene (thesis 9.2.2–9.2.3)."""
 
     layers: IntProperty(name="Layers", default=8, min=1, max=64,
-                        description="Concentric shell layers K (the thesis found 4 to 10 enough)")
+                        description="Layers K the volume is drawn with (the thesis found 4 to 10 enough)")
+    method: EnumProperty(name="Layers As", items=METHOD_ITEMS, default='MARCH',
+                         description="How new Knit Volume materials draw the K layers")
     thickness: FloatProperty(name="Thickness", default=0.0, min=0.0, unit='LENGTH', precision=5,
                              description="Height of the volume on the garment (0: from the tile)")
     thickness_group: StringProperty(name="Thickness Group",

@@ -88,7 +88,7 @@ def grid_taps_xy(g: Graph, x, y, z, size: int, *, z_clamped: bool = False):
     return [(ix, iy, g.mul(gx, gy)), (ix1, iy, g.mul(fx, gy)), (ix, iy1, g.mul(gx, fy)), (ix1, iy1, g.mul(fx, fy))]
 
 
-def finish_outputs(cg, radiance, ambient, alpha) -> None:
+def finish_outputs(cg, radiance, ambient, alpha, key_total=None) -> None:
     """Wire the outputs of cloth group ``cg`` (a :class:`~.groups.ClothGroup`).
 
     Parameters
@@ -101,6 +101,9 @@ def finish_outputs(cg, radiance, ambient, alpha) -> None:
         The ambient radiance (same convention).
     alpha : float socket
         The coverage the result is mixed with a Transparent BSDF by; also the Alpha output.
+    key_total : callable, optional
+        ``key_total(l, e)`` → the Key Light output's whole radiance, ambient included, where it is built
+        otherwise (default ``radiance(l, e) + ambient``).
 
     Per-Light (where ``cg`` has it): Light Accumulation of every light's radiance + the ambient emission;
     Key Light: an emission of the key light's radiance + the ambient.
@@ -121,7 +124,8 @@ def finish_outputs(cg, radiance, ambient, alpha) -> None:
         acc = light_accumulation(g, radiance(l, e_l))
         tree.links.new(with_holes(g.add_shader(acc, g.emission(ambient))), go.inputs["Per-Light"])
     l_key, e_key = key_light_terms(g, cg.inputs, cg.geometry)
-    tree.links.new(with_holes(g.emission(g.vadd(radiance(l_key, e_key), ambient))), go.inputs["Key Light"])
+    key = key_total(l_key, e_key) if key_total is not None else g.vadd(radiance(l_key, e_key), ambient)
+    tree.links.new(with_holes(g.emission(key)), go.inputs["Key Light"])
     tree.links.new(alpha, go.inputs["Alpha"])
 
 

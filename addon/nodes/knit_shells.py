@@ -12,6 +12,9 @@ material reads (:mod:`.knit_volume`):
     1 / K: the layer's share of the volume's height (its opacity's path length).
 ``loomlight_cull``
     0, or with Two Pass +1 / −1: the material drops front / back faces.
+``loomlight_thickness``
+    The thickness at the vertex (scene units): how far the material's march
+    through a layer shifts along the view ray (parallax).
 
 The copies are joined inside first, so EEVEE's blended surfaces (which draw
 an object's faces in their order) composite each layer over those below it
@@ -35,8 +38,11 @@ MODIFIER_NAME = "Loomlight Knit Shells"
 DEPTH_ATTRIBUTE = "loomlight_depth"
 SPACING_ATTRIBUTE = "loomlight_spacing"
 CULL_ATTRIBUTE = "loomlight_cull"
+THICKNESS_ATTRIBUTE = "loomlight_thickness"
 #: Most layers the modifier takes.
 MAX_LAYERS = 64
+#: Version of the group's outputs (2: the thickness attribute); an older group of a file is rebuilt.
+VERSION = 2
 
 
 def build_group():
@@ -80,13 +86,14 @@ def build_group():
         g.feed(switch.inputs["Switch"], weight.outputs["Exists"])
         g.feed(switch.inputs["False"], 1.0)
         g.feed(switch.inputs["True"], weight.outputs["Attribute"])
-        offset = g.scale(g.node("GeometryNodeInputNormal").outputs[0],
-                         g.mul(g.mul(gi.outputs["Thickness"], switch.outputs[0]), depth))
+        thickness = g.mul(gi.outputs["Thickness"], switch.outputs[0])
+        offset = g.scale(g.node("GeometryNodeInputNormal").outputs[0], g.mul(thickness, depth))
         moved = g.node("GeometryNodeSetPosition")
         g.feed(moved.inputs["Geometry"], gi.outputs["Geometry"])
         g.feed(moved.inputs["Offset"], offset)
         geo = moved.outputs["Geometry"]
-        for name, value in ((DEPTH_ATTRIBUTE, depth), (SPACING_ATTRIBUTE, g.div(1.0, k)), (CULL_ATTRIBUTE, cull)):
+        for name, value in ((DEPTH_ATTRIBUTE, depth), (SPACING_ATTRIBUTE, g.div(1.0, k)), (CULL_ATTRIBUTE, cull),
+                            (THICKNESS_ATTRIBUTE, thickness)):
             store = g.node("GeometryNodeStoreNamedAttribute", data_type='FLOAT', domain='POINT')
             g.feed(store.inputs["Geometry"], geo)
             g.feed(store.inputs["Name"], name)
@@ -99,6 +106,7 @@ def build_group():
         tree.links.new(rin.outputs["Geometry"], join.inputs[0])
         tree.links.new(join.outputs[0], rout.inputs["Geometry"])
         tree.links.new(rout.outputs["Geometry"], go.inputs["Geometry"])
+        tree["loomlight_version"] = VERSION
     return tree
 
 
@@ -165,9 +173,10 @@ def ensure_modifier(obj, *, layers: int | None = None, thickness: float | None =
 
 
 def bpy_group():
-    """The shells group of this file when it was built by this module (else None)."""
+    """The shells group of this file when it was built by this module, in this version (else None)."""
     tree = bpy.data.node_groups.get(GROUP_NAME)
-    return tree if tree is not None and tree.get(BUILDER_KEY) == BUILDER else None
+    ok = tree is not None and tree.get(BUILDER_KEY) == BUILDER and tree.get("loomlight_version") == VERSION
+    return tree if ok else None
 
 
 def remove_modifier(obj) -> bool:

@@ -1,6 +1,20 @@
 """The "Knit Volume" node group and material: a knit volume (thesis 9.2.3, 9.3.2) on the Knit Shells layers.
 
-Per pixel of a shell layer (:mod:`.knit_shells`: the layer's depth, share
+The K layers of the thesis's shells (9.2.2) are drawn one of two ways,
+``steps`` of :func:`build` (the panel's *Layers As*):
+
+* **Marched** (default, steps = K): the Knit Shells modifier draws one
+  surface in the middle of the volume and the material steps through the K
+  layers along the view ray in the one fragment — layer j at its depth and
+  at the tile coordinate where the view ray crosses that depth (the
+  shift ``rise · thickness · (v_x, v_y) / v_z``, the thickness per vertex
+  from the ``loomlight_thickness`` attribute), composited front to back.
+  On a flat patch this is exactly what K meshes show; EEVEE shades one
+  Blended surface instead of K (1.2–1.5× a Principled BSDF against
+  2.5–5×, ``docs/benchmarks.md``). Silhouettes are those of the one surface.
+* **Shells** (steps = 1): K meshes, one layer each, blended inside first.
+
+Per step of a drawn layer (:mod:`.knit_shells`: the layer's depth, share
 of the height and culling come as point attributes), in the UV map's
 tangent frame, the group evaluates what ``precompute.volume.shade`` does
 (its module notes are the reference; the tests render both):
@@ -46,14 +60,15 @@ from ..data.bundles import absolute
 from ..data.volume_images import chart_from_file, chart_image, volume_atlas
 from .cloth_terms import dithered_level, finish_outputs, level_picker, material_outputs
 from .groups import BUILDER_KEY, cloth_group, to_tangent
-from .knit_parts import build_chart_group, build_level_group, build_light_group
-from .knit_shells import CULL_ATTRIBUTE, DEPTH_ATTRIBUTE, SPACING_ATTRIBUTE, ensure_modifier
+from .knit_parts import build_chart_group, build_level_group, build_light_group, build_step_group
+from .knit_shells import CULL_ATTRIBUTE, DEPTH_ATTRIBUTE, SPACING_ATTRIBUTE, THICKNESS_ATTRIBUTE, ensure_modifier
 from .light_drivers import add_driver, default_key_light, drive_ambient, drive_key_light
 from .material_tags import tag_material
 
 BUILDER = "knit_volume"
 LIGHT_PREFIX = "Knit Volume Light"
 LEVEL_PREFIX = "Knit Volume Level"
+STEP_PREFIX = "Knit Volume Step"
 GROUP_PREFIX = "Knit Volume"
 
 _INPUTS = (
@@ -75,7 +90,7 @@ def group_name(label: str) -> str:
 
 
 def build(bundle, volume, atlas_img, table_img, *, name: str, interpolation: str = 'Closest',
-          per_light: bool | None = None):
+          per_light: bool | None = None, steps: int = 1):
     """Build (or rebuild) the Knit Volume group of ``bundle``; returns it.
 
     Parameters
@@ -90,7 +105,14 @@ def build(bundle, volume, atlas_img, table_img, *, name: str, interpolation: str
         mipmaps, which at a distance would blend neighbouring slices and levels of the atlas (and jump
         at the tile seams, where the atlas coordinate wraps); the group mixes z-slices and mip levels
         itself. 'Linear' (bilinear inside the slice through the periodic border) suits close-ups.
+    steps : int
+        Layers marched inside each drawn surface (its share of the height, front to back, each
+        at its own parallax-shifted tile coordinate): 1 is the thesis's shells (one layer per
+        mesh), K on one surface draws the K layers in one fragment (see the module notes).
     """
+    steps = int(steps)
+    if steps < 1:
+        raise ValueError(f"steps must be >= 1, got {steps}")
     levels = len(volume.levels)
     q = quantities(volume)
     dirs = volume.directions
@@ -104,6 +126,11 @@ def build(bundle, volume, atlas_img, table_img, *, name: str, interpolation: str
             return g.node("ShaderNodeAttribute", attribute_name=attr, attribute_type='GEOMETRY').outputs["Fac"]
 
         depth, share, cull = attribute(DEPTH_ATTRIBUTE), attribute(SPACING_ATTRIBUTE), attribute(CULL_ATTRIBUTE)
+        # Without the Knit Shells modifier (a material dropped from the asset library before Fit to
+        # Garment) the attributes read 0: the mesh itself is then the one surface, in the middle.
+        shelled = g.gt(share, 0.0)
+        depth = g.mix(0.5, depth, shelled)
+        share = g.mix(1.0, share, shelled)
         vx, vy, vz = to_tangent(g, geo.outputs["Incoming"], T, B, N)
         v_t = g.combine(vx, vy, vz)
         spacing = g.div(g.mul(gi.outputs["Strength"], share), g.maximum(g.math('ABSOLUTE', vz), MIN_VIEW_COS))
@@ -112,8 +139,8 @@ def build(bundle, volume, atlas_img, table_img, *, name: str, interpolation: str
         cam = g.node("ShaderNodeCameraData")
         pixel = g.mix(g.mul(cam.outputs["View Distance"], gi.outputs["Pixel Angle"]), gi.outputs["Ortho Pixel"],
                       gi.outputs["Is Ortho"])
-        su, _, _ = g.separate(gi.outputs["UV Scale"])
-        tu, _, _ = g.separate(gi.outputs["Tiling"])
+        su, sv, _ = g.separate(gi.outputs["UV Scale"])
+        tu, tv, _ = g.separate(gi.outputs["Tiling"])
         voxel = g.div(g.div(su, g.maximum(tu, 1e-12)), float(volume.shape[2]))
         fp = g.div(pixel, g.maximum(voxel, 1e-30))
         lam = g.math('MINIMUM', g.maximum(g.math('LOGARITHM', g.maximum(fp, 1e-30), 2.0), 0.0), float(levels - 1))
@@ -126,49 +153,89 @@ def build(bundle, volume, atlas_img, table_img, *, name: str, interpolation: str
 
         level_group = build_level_group(name.replace(GROUP_PREFIX, LEVEL_PREFIX, 1), atlas_img, table_img, levels, q,
                                         interpolation)
-
-        def read_level(k, label):
-            """Fields of level k at this pixel: ([(rgb, a)] × Q mixed over z, the layer's opacity)."""
-            node = g.node("ShaderNodeGroup", label=label)
-            node.node_tree = level_group
-            for socket, value in (("Level", k), ("Depth", depth), ("Spacing", spacing), ("X", tx), ("Y", ty)):
-                g.feed(node.inputs[socket], value)
-            return [(node.outputs[f"Q{qi}"], node.outputs[f"Q{qi} A"]) for qi in range(q)], node.outputs["Opacity"]
-
-        fields, opacity = read_level(k, "level")
-        alpha = g.math('MINIMUM', g.maximum(opacity, 0.0), 1.0)
-        gdir = g.normalize(fields[0][0])
-        kd_mat, ks = fields[1]
-        n_exp, loop, _ = g.separate(fields[2][0])
-        chart_kd = g.vadd(g.scale(gi.outputs["Loop Colour"], loop),
-                          g.scale(gi.outputs["Leg Colour"], g.sub(1.0, loop)))
-        kd = g.vadd(kd_mat, g.scale(g.vmath('SUBTRACT', chart_kd, kd_mat), gi.outputs["Use Chart"]))
-        shadows = fields[BASE_CHANNELS // 4:]
+        step_group = build_step_group(name.replace(GROUP_PREFIX, STEP_PREFIX, 1), level_group, q)
+        n_shadow = q - BASE_CHANNELS // 4
         n_dirs = len(dirs)
-
-        total = None  # Σ of every shadow fraction: the mean shadow of the ambient term
-        for c, a in shadows:
-            s = g.add(g.dot(c, (1.0, 1.0, 1.0)), a)
-            total = s if total is None else g.add(total, s)
+        ambient_in = g.vmul(g.scale(gi.outputs["Ambient"], g.div(gi.outputs["Ambient Factor"], float(max(n_dirs, 1)))),
+                            gi.outputs["Tint"])
+        # The march: ``steps`` layers inside this surface's share of the height, front to back. The view
+        # ray reaches the height ``rise`` (box heights) above the surface at the tile coordinate shifted
+        # by rise · thickness · (v_x, v_y) / v_z in world units (Tiling / UV Scale tiles per unit);
+        # EEVEE turns N (and B = N × T) toward the viewer on back faces, hence Side.
+        side = g.sub(1.0, g.mul(geo.outputs["Backfacing"], 2.0))
+        cos_v = g.maximum(vz, MIN_VIEW_COS)
+        thickness = g.mix(g.mul(g.div(su, g.maximum(tu, 1e-12)), float(volume.size[2] / volume.size[0])),
+                          attribute(THICKNESS_ATTRIBUTE), shelled)  # no modifier: the tile's (default_thickness)
+        per_height = g.div(thickness, cos_v)
+        parallax = g.combine(g.mul(g.mul(vx, per_height), g.div(tu, g.maximum(su, 1e-12))),
+                             g.mul(g.mul(g.mul(vy, side), per_height), g.div(tv, g.maximum(sv, 1e-12))), 0.0)
+        step_spacing = g.div(spacing, float(steps))
+        steps_out, clear = [], None
+        for j in range(steps):
+            node = g.node("ShaderNodeGroup", label=f"step {j}")
+            node.node_tree = step_group
+            node.inputs["Step"].default_value = 0.5 - (j + 0.5) / steps  # front (toward the viewer) first
+            for socket, value in (("Level", k), ("Depth", depth), ("Share", share), ("Side", side),
+                                  ("Spacing", step_spacing), ("X", tx), ("Y", ty), ("Parallax", parallax),
+                                  ("Loop Colour", gi.outputs["Loop Colour"]), ("Leg Colour", gi.outputs["Leg Colour"]),
+                                  ("Use Chart", gi.outputs["Use Chart"]), ("Ambient", ambient_in)):
+                g.feed(node.inputs[socket], value)
+            a_j = node.outputs["Alpha"]
+            weight = a_j if clear is None else g.mul(clear, a_j)  # what reaches the viewer of this step
+            clear = g.sub(1.0, a_j) if clear is None else g.sub(clear, weight)
+            steps_out.append((node, weight))
+        alpha = g.sub(1.0, clear)
+        inv = g.div(1.0, g.maximum(alpha, 1e-6))  # the radiance is premultiplied by the coverage: undo it
+        ambient = None
+        for node, weight in steps_out:
+            part = g.scale(node.outputs["Ambient"], weight)
+            ambient = part if ambient is None else g.vadd(ambient, part)
+        ambient = g.scale(ambient, inv)
         tint = gi.outputs["Tint"]
-        ambient = g.vmul(g.scale(g.vmul(gi.outputs["Ambient"], kd),
-                                 g.mul(gi.outputs["Ambient Factor"], g.div(total, float(n_dirs)))), tint)
 
-        light_group = build_light_group(name.replace(GROUP_PREFIX, LIGHT_PREFIX, 1), dirs, len(shadows))
+        light_group = build_light_group(name.replace(GROUP_PREFIX, LIGHT_PREFIX, 1), dirs, n_shadow, steps)
+        suffix = (lambda j: f" {j}") if steps > 1 else (lambda j: "")
 
         def radiance(l, e, label="Banks"):
-            """E · Σ w_i f_i / π · (k_d D + k_s S) · tint for a world direction ``l`` toward the light."""
+            """E · Σ_j weight_j Σ w_i f_i / π · (k_d D + k_s S) · tint / coverage toward a world direction ``l``."""
             node = g.node("ShaderNodeGroup", label=label)
             node.node_tree = light_group
             for socket, value in (("Light", g.combine(*to_tangent(g, l, T, B, N))), ("Irradiance", e),
-                                  ("View", v_t), ("Direction", gdir), ("Diffuse", kd), ("Specular", ks),
-                                  ("Exponent", n_exp), ("Diffuse Power", gi.outputs["Diffuse Power"]),
-                                  ("Tint", tint)):
+                                  ("View", v_t), ("Diffuse Power", gi.outputs["Diffuse Power"]), ("Tint", tint)):
                 g.feed(node.inputs[socket], value)
-            for k, (col, a) in enumerate(shadows):
-                g.feed(node.inputs[f"Shadow {k}"], col)
-                g.feed(node.inputs[f"Shadow {k} A"], a)
-            return node.outputs["Radiance"]
+            for j, (step, weight) in enumerate(steps_out):
+                g.feed(node.inputs["Weight" + suffix(j)], weight)
+                for socket in ("Direction", "Diffuse", "Specular", "Exponent"):
+                    g.feed(node.inputs[socket + suffix(j)], step.outputs[socket])
+                for kk in range(n_shadow):
+                    g.feed(node.inputs[f"Shadow {kk}{suffix(j)}"], step.outputs[f"Shadow {kk}"])
+                    g.feed(node.inputs[f"Shadow {kk} A{suffix(j)}"], step.outputs[f"Shadow {kk} A"])
+            return g.scale(node.outputs["Radiance"], inv)
+
+        # The Key Light output (Cycles, older Blender) sums, step by step, one single-step light group and
+        # the step's ambient: Cycles' SVM has a fixed value stack, and eight steps' fields waiting for one
+        # group overflow it (the shader then renders black); summed so, each step's fields are used up at once.
+        key_group = (build_light_group(name.replace(GROUP_PREFIX, LIGHT_PREFIX, 1) + " Step", dirs, n_shadow, 1)
+                     if steps > 1 else None)
+
+        def key_total(l, e):
+            l_t = g.combine(*to_tangent(g, l, T, B, N))
+            total = None
+            for j, (step, weight) in enumerate(steps_out):
+                node = g.node("ShaderNodeGroup", label=f"key light, step {j}")
+                node.node_tree = key_group
+                for socket, value in (("Light", l_t), ("Irradiance", e), ("View", v_t),
+                                      ("Diffuse Power", gi.outputs["Diffuse Power"]), ("Tint", tint),
+                                      ("Weight", weight)):
+                    g.feed(node.inputs[socket], value)
+                for socket in ("Direction", "Diffuse", "Specular", "Exponent"):
+                    g.feed(node.inputs[socket], step.outputs[socket])
+                for kk in range(n_shadow):
+                    g.feed(node.inputs[f"Shadow {kk}"], step.outputs[f"Shadow {kk}"])
+                    g.feed(node.inputs[f"Shadow {kk} A"], step.outputs[f"Shadow {kk} A"])
+                part = g.vadd(node.outputs["Radiance"], g.scale(step.outputs["Ambient"], weight))
+                total = part if total is None else g.vadd(total, part)
+            return g.scale(total, inv)
 
         # Culling (Two Pass) and shadow rays: what the layer lets through.
         backfacing = geo.outputs["Backfacing"]
@@ -179,8 +246,9 @@ def build(bundle, volume, atlas_img, table_img, *, name: str, interpolation: str
         cast = g.mul(g.mul(inner, gi.outputs["Shadow Casting"]), keep)
         visible = g.mix(g.mul(alpha, keep), cast, shadow_ray)
 
-        finish_outputs(cg, radiance, ambient, visible)
+        finish_outputs(cg, radiance, ambient, visible, key_total if steps > 1 else None)
         tree["loomlight_levels"] = levels
+        tree["loomlight_steps"] = steps
     return tree
 
 
@@ -220,6 +288,22 @@ def bundle_label(b) -> str:
     return b.name
 
 
+def marched_steps(mat) -> int:
+    """Layers the Knit Volume material ``mat`` marches per drawn surface (1: none, or not such a material)."""
+    tree = getattr(mat, "node_tree", None) if mat is not None else None
+    node = tree.nodes.get(GROUP_NODE) if tree is not None else None
+    group = getattr(node, "node_tree", None)
+    return int(group.get("loomlight_steps", 1)) if group is not None and group.get(BUILDER_KEY) == BUILDER else 1
+
+
+def march_steps(scene) -> int:
+    """Layers a new material marches per drawn surface: the panel's Layers where it draws one surface, else 1."""
+    knit = knit_settings(scene)
+    if knit is None:
+        return 1
+    return int(knit.layers) if getattr(knit, "method", 'MARCH') == 'MARCH' else 1
+
+
 def knit_settings(scene):
     """The scene's Knit settings (``Scene.loomlight_knit``), or None when the add-on's settings are not registered."""
     return getattr(scene, "loomlight_knit", None)
@@ -236,12 +320,13 @@ def chart_for(b, scene, materials: KnitMaterials, chart=None):
 
 
 def build_volume_material(b, scene, *, name=None, key_light=None, tiling=None, use_lod=None, uv_scale=None,
-                          fresh=False, chart=None, interpolation='Closest'):
+                          fresh=False, chart=None, interpolation='Closest', steps=None):
     """Build (or rebuild) the Knit Volume material of bundle ``b`` (with a ``volume`` product); returns it.
 
     Everything is read first (BundleError / InputError, one line, before any data-block changes). A
     rebuild keeps the material's Tiling, Density, Tint and its chart image (unless ``chart`` is given).
-    ``interpolation`` is that of :func:`build` (default 'Closest', see there).
+    ``interpolation`` is that of :func:`build` (default 'Closest', see there). ``steps`` is that of
+    :func:`build` (None: a rebuild keeps the material's, a new material takes the panel's, :func:`march_steps`).
     ``use_lod`` is accepted for the common builder signature; the volume has its own mip levels.
     The other parameters are those of ``nodes.materials.build_heightfield_material``.
     """
@@ -255,7 +340,10 @@ def build_volume_material(b, scene, *, name=None, key_light=None, tiling=None, u
     new_chart = chart_for(b, scene, materials, chart) if chart is not None or old is None else None
     key_light = key_light if key_light is not None else default_key_light(scene)
     atlas_img, table_img = volume_atlas(b, volume, materials)
-    group = build(b, volume, atlas_img, table_img, name=group_name(label), interpolation=interpolation)
+    if steps is None:  # a rebuild keeps the material's; a new material takes the panel's
+        steps = old["steps"] if old is not None and old.get("steps") else march_steps(scene)
+    group = build(b, volume, atlas_img, table_img, name=group_name(label), interpolation=interpolation,
+                  steps=steps)
     group["loomlight_height_ratio"] = float(volume.size[2] / volume.size[0])
     group["loomlight_stitches"] = [int(n) for n in volume.stitches]
     chart_group = build_chart_group()
@@ -283,7 +371,8 @@ def _old_settings(mat):
     if node is None or node.bl_idname != "ShaderNodeGroup":
         return None
     chart = nodes.get(LOOP_NODE)
-    return {"inputs": {k: tuple(node.inputs[k].default_value) if k != "Strength" else node.inputs[k].default_value
+    return {"steps": int(node.node_tree.get("loomlight_steps", 1)) if node.node_tree is not None else 1,
+            "inputs": {k: tuple(node.inputs[k].default_value) if k != "Strength" else node.inputs[k].default_value
                        for k in ("Tiling", "Strength", "Tint") if k in node.inputs},
             "chart": chart.image if chart is not None else None}
 
@@ -387,9 +476,10 @@ def add_shells(obj, mat, scene):
     if obj.type != 'MESH':
         return None  # the shells are a mesh modifier
     knit = knit_settings(scene)
+    layers = 1 if marched_steps(mat) > 1 else None  # a marching material draws one surface
     if knit is None:
-        return ensure_modifier(obj, thickness=default_thickness(mat))
+        return ensure_modifier(obj, layers=layers, thickness=default_thickness(mat))
     thickness = knit.thickness if knit.thickness > 0 else default_thickness(mat)
-    return ensure_modifier(obj, layers=knit.layers, thickness=thickness, thickness_group=knit.thickness_group,
-                           two_pass=knit.two_pass)
+    return ensure_modifier(obj, layers=layers or knit.layers, thickness=thickness,
+                           thickness_group=knit.thickness_group, two_pass=knit.two_pass)
 

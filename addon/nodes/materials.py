@@ -432,9 +432,10 @@ def material_for(b, kind: str, scene, obj):
     mat = next((m for m in candidates if m.loomlight.kind == kind and _bundle_of(m) == b.path), None)
     build = {'HEIGHTFIELD': build_heightfield_material, 'BTF': build_btf_material, 'BRDF': build_brdf_material,
              'VOLUME': knit_volume.build_volume_material, 'SVBRDF': build_svbrdf_material}[kind]
+    extra = {"steps": knit_volume.march_steps(scene)} if kind == 'VOLUME' else {}  # Apply follows the panel
     if mat is not None:
-        return build(b, scene, name=mat.name, uv_scale=target), scale
-    return build(b, scene, uv_scale=target, fresh=True), scale
+        return build(b, scene, name=mat.name, uv_scale=target, **extra), scale
+    return build(b, scene, uv_scale=target, fresh=True, **extra), scale
 
 
 def loomlight_materials(bundle_path=None) -> list:

@@ -8,7 +8,7 @@ chart file field.
 """
 
 from ..nodes.knit_shells import input_owner, shells_modifier
-from ..nodes.knit_volume import LOOP_NODE
+from ..nodes.knit_volume import LOOP_NODE, marched_steps
 
 #: The modifier inputs the panel shows, in order.
 SHELL_INPUTS = ("Layers", "Thickness", "Thickness Group", "Two Pass")
@@ -22,7 +22,7 @@ def draw_knit(layout, context) -> None:
     box = layout.box()
     box.label(text="Knit Volume", icon='MOD_CLOTH')
     col = box.column(align=True)
-    for prop in ("layers", "thickness", "thickness_group", "two_pass", "diffuse"):
+    for prop in ("layers", "method", "thickness", "thickness_group", "two_pass", "diffuse"):
         col.prop(knit, prop)
     row = box.row(align=True)
     row.prop(knit, "chart")
@@ -34,11 +34,14 @@ def draw_knit(layout, context) -> None:
         return
     sub = box.box()
     sub.label(text=f"{obj.name}: shells", icon='MOD_SOLIDIFY')
-    for name in SHELL_INPUTS:
-        data, prop = input_owner(mod, name)
-        sub.prop(data, prop, text=name)
     mat = obj.active_material
     tree = mat.node_tree if mat is not None else None
+    steps = marched_steps(mat)
+    for name in SHELL_INPUTS:
+        data, prop = input_owner(mod, name)
+        sub.prop(data, prop, text="Surfaces" if name == "Layers" and steps > 1 else name)
+    if steps > 1:
+        sub.label(text=f"{steps} layers marched per surface", icon='INFO')
     chart = tree.nodes.get(LOOP_NODE) if tree is not None else None
     if chart is not None:
         sub.label(text=f"Chart: {chart.image.name if chart.image else 'none (material colours)'}", icon='IMAGE_DATA')

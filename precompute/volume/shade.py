@@ -41,9 +41,10 @@ inside the volume's box) :func:`shade` evaluates what the node group
    shadow fraction over the directions): the diffuse term integrated over
    the sphere of incoming light with the shadows replaced by their mean.
 
-:func:`shells` composites K layers of a flat patch the way EEVEE blends
-the shells of ``addon/nodes/knit_shells.py``: inside first, each layer
-over what lies below. :func:`atlas` packs the level fields into the one
+:func:`shells` composites K layers of a flat patch the way EEVEE draws
+them — as the meshes of ``addon/nodes/knit_shells.py`` (inside first, each
+layer over what lies below) or marched inside one surface (front to back:
+the same sum) — each layer read where the view ray crosses its depth. :func:`atlas` packs the level fields into the one
 image the node group samples (layout in its docstring).
 """
 
@@ -339,18 +340,27 @@ def shade(volume: Volume, points, light, view, chart=None, *, materials: KnitMat
     return VoxelShading(direct + amb, np.clip(alpha, 0.0, 1.0), np.asarray(lam, dtype=np.float64))
 
 
-def shells(volume: Volume, uv, light, view, *, layers: int, tiling=1.0, normal=(0.0, 0.0, 1.0), **options):
-    """K shell layers of a flat patch, composited inside first as EEVEE blends them.
+def shells(volume: Volume, uv, light, view, *, layers: int, steps: int = 1, tiling=1.0, height=0.0,
+           normal=(0.0, 0.0, 1.0), **options):
+    """The K = ``layers`` × ``steps`` layers of a flat patch, composited as EEVEE draws the Knit Volume material.
 
     Parameters
     ----------
     volume : Volume
     uv : (…,2) float
-        Garment UVs; the tile repeats ``tiling`` times per UV unit (one number or (x, y)).
+        Garment UVs of the pixels where the view ray crosses the middle of the volume; the tile
+        repeats ``tiling`` times per UV unit (one number or (x, y)).
     light, view : (3,) float
         Tile-frame directions (the patch's tangent frame).
     layers : int
-        K; layer ℓ samples depth (ℓ + 0.5) / K with path length 1 / (K · max(|⟨view, normal⟩|, MIN_VIEW_COS)).
+        Drawn surfaces (the Knit Shells modifier's Layers).
+    steps : int
+        Layers marched per surface (the material's; 1: the thesis's shells, one layer per mesh).
+        Layer ℓ of K samples depth (ℓ + 0.5) / K with path length 1 / (K · max(|⟨view, normal⟩|,
+        MIN_VIEW_COS)), at the UV where the view ray crosses that depth: shifted by
+        ``(depth − ½) · height · (v_x, v_y) / max(v_z, MIN_VIEW_COS)``.
+    height : float or (2,) float
+        The volume's thickness in UV units (thickness / UV scale per axis); 0: no parallax.
     normal : (3,) float
         The patch normal in the tile frame (+z).
     **options
@@ -363,22 +373,25 @@ def shells(volume: Volume, uv, light, view, *, layers: int, tiling=1.0, normal=(
     coverage : (…) float64
         1 − the transmittance of all layers.
     """
-    k = int(layers)
-    if k < 1:
-        raise InputError(f"layers must be >= 1, got {layers!r}")
+    k = int(layers) * int(steps)
+    if int(layers) < 1 or int(steps) < 1:
+        raise InputError(f"layers and steps must be >= 1, got {layers!r}, {steps!r}")
     uv = np.asarray(uv, dtype=np.float64)
     shape = uv.shape[:-1]
-    s = uv.reshape(-1, 2) * np.broadcast_to(np.asarray(tiling, dtype=np.float64), (2,))
-    xy = volume.bounds[0, :2] + s * volume.size[:2]
-    cos_v = abs(float(np.dot(_unit_rows(view, 1, "view")[0], _unit_rows(normal, 1, "normal")[0])))
+    uv = uv.reshape(-1, 2)
+    tiling = np.broadcast_to(np.asarray(tiling, dtype=np.float64), (2,))
+    v = _unit_rows(view, 1, "view")[0]
+    cos_v = abs(float(np.dot(v, _unit_rows(normal, 1, "normal")[0])))
     spacing = 1.0 / (k * max(cos_v, MIN_VIEW_COS))
+    shift = np.broadcast_to(np.asarray(height, dtype=np.float64), (2,)) * v[:2] / max(float(v[2]), MIN_VIEW_COS)
     materials = options.pop("materials", None) or KnitMaterials([[0.8, 0.8, 0.8]], [0.0], [1.0])
     fields = options.pop("fields", None) or level_fields(volume, materials)
-    colour = np.zeros((len(s), 3))
-    clear = np.ones(len(s))
-    for layer in range(k):
-        z = volume.bounds[0, 2] + (layer + 0.5) / k * volume.size[2]
-        pts = np.column_stack([xy, np.full(len(s), z)])
+    colour = np.zeros((len(uv), 3))
+    clear = np.ones(len(uv))
+    for layer in range(k):  # inside first, each layer over those below
+        depth = (layer + 0.5) / k
+        xy = volume.bounds[0, :2] + (uv + (depth - 0.5) * shift) * tiling * volume.size[:2]
+        pts = np.column_stack([xy, np.full(len(uv), volume.bounds[0, 2] + depth * volume.size[2])])
         r = shade(volume, pts, light, view, materials=materials, fields=fields, spacing=spacing, **options)
         colour = r.opacity[:, None] * r.radiance + (1.0 - r.opacity[:, None]) * colour
         clear *= 1.0 - r.opacity

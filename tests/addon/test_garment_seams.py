@@ -1,4 +1,4 @@
-"""BTF cloth on a draped garment: no seams, streaks or sparkle (issue 16), EEVEE against its CPU twin and Cycles.
+"""Cloth on a draped garment: no seams, streaks or sparkle (issue 16), EEVEE against its CPU twin and Cycles.
 
 The draped panel of ``workers/garment_scene.py`` (folds: normals and UV
 tangents turn across the image; a sun and an area light, both with
@@ -34,6 +34,12 @@ directions and irradiance, region means, the tile-border pixels, and
 "sparkle" (the share of pixels brighter than their 3 × 3 median by more than
 0.08, no more than the twin's); the maps read at ``fract(UV · Tiling)`` (the
 wiring before issue 16, white speckles on the borders) fail them.
+
+The knit volume (a synthetic volume, 8 layers marched on one surface 0.05 m
+above the panel) on the same panel: per pixel against
+``precompute.volume.shade`` composited front to back with each pixel's view
+shift, per-light and key light, the tile-border pixels, Cycles against
+EEVEE's key light; the same group with the shift cut off fails it.
 
 ``LOOMLIGHT_DOC_IMAGES=1`` also writes the difference image to
 ``docs/images/garment-btf-eevee-vs-twin.png``.
@@ -460,3 +466,123 @@ def test_draped_heightfield_cloth_has_no_sparkle_and_matches_the_twin(heightfiel
     # Measured: mean 16.8/255, 71 % above 3/255, tile borders 29.5/255 (14.0/255 inside).
     assert o["mean"] > 4.0 * s["mean"] and o["above3"] > 0.5, "the checks see the old sampling"
     assert o["border"] > 3.0 * s["border"], "the checks see the old speckles on the tile borders"
+
+
+# -- the knit volume on the same panel ----------------------------------------------------------------------
+
+
+#: Knit volume on the panel: Tiling 3 (a 16-voxel tile over about 20 pixels: level 0 everywhere, so the level
+#: dither plays no part), 8 layers marched on one surface 0.05 m thick (the layers shift by up to about two
+#: voxels across the folds), Density 3 (nearly opaque: what the holes show behind is not compared).
+KV_TILING, KV_LAYERS, KV_THICKNESS, KV_DENSITY = 3.0, 8, 0.05, 3.0
+
+
+@pytest.fixture(scope="module")
+def knit_bundle(source_addon, tmp_path_factory):
+    from tests.precompute import knit_volumes as kv
+
+    return kv.write_bundle(kv.stitch_like(shape=(4, 16, 16)), tmp_path_factory.mktemp("garment_knit") / "knit.loom")
+
+
+def knit_twin(p, b, lights, camera, *, key_light=None):
+    """The marched knit volume at every pixel (``precompute.volume.shade`` per layer, front to back)."""
+    from loomlight.precompute.shading import local_light
+    from loomlight.precompute.volume.shade import MIN_VIEW_COS, KnitMaterials, level_fields, shade
+
+    vol, mats = b.volume, KnitMaterials.from_bundle(b)
+    fields = level_fields(vol, mats)
+    frame = tangent_frame(p)
+    ok = p["uv"][..., 3] > 0.5
+    safe = lambda d: np.where(ok[..., None], d, (0.0, 0.0, 1.0))  # noqa: E731 - background pixels
+    view = safe(to_tangent(p["inc"][..., :3] / np.linalg.norm(p["inc"][..., :3], axis=-1, keepdims=True).clip(1e-12),
+                           frame)).reshape(-1, 3)
+    if key_light is None:
+        terms = [(p[(ob.name, "direction")], p[(ob.name, "irradiance")]) for ob in lights]
+    else:
+        m = key_light.matrix_world
+        terms = [local_light(key_light.data.type, key_light.data.energy, key_light.data.color,
+                             np.array(m.translation), np.array(m.col[2][:3]), p["pos"][..., :3])]
+    terms = [(safe(to_tangent(l, frame)).reshape(-1, 3), np.broadcast_to(e, p["uv"].shape[:2] + (3,)).reshape(-1, 3))
+             for l, e in terms]
+    cam = camera.data
+    angle = cam.sensor_width / (cam.lens * SIZE)
+    dist = np.linalg.norm(p["pos"][..., :3] - np.array(camera.matrix_world.translation), axis=-1).reshape(-1)
+    voxel = 1.2 / KV_TILING / vol.shape[2]
+    uv = p["uv"][..., :2].reshape(-1, 2)
+    cos_v = np.maximum(view[:, 2], MIN_VIEW_COS)
+    spacing = KV_DENSITY / (KV_LAYERS * np.maximum(np.abs(view[:, 2]), MIN_VIEW_COS))
+    colour, clear = np.zeros((len(uv), 3)), np.ones(len(uv))
+    for j in range(KV_LAYERS):  # front (toward the viewer) first
+        rise = 0.5 - (j + 0.5) / KV_LAYERS
+        at = uv + rise * KV_THICKNESS * view[:, :2] / cos_v[:, None] / 1.2
+        xy = vol.bounds[0, :2] + at * KV_TILING * vol.size[:2]
+        pts = np.column_stack([xy, np.full(len(uv), vol.bounds[0, 2] + (0.5 + rise) * vol.size[2])])
+        common = dict(materials=mats, fields=fields, spacing=spacing, footprint=dist * angle / voxel,
+                      interpolation="closest")
+        amb = shade(vol, pts, terms[0][0], view, irradiance=0.0, ambient=AMBIENT, **common)
+        step = amb.radiance + sum(shade(vol, pts, l, view, irradiance=e, **common).radiance for l, e in terms)
+        colour += (clear * amb.opacity)[:, None] * step
+        clear *= 1.0 - amb.opacity
+    return (colour + clear[:, None] * AMBIENT).reshape(p["uv"].shape[:2] + (3,)), dist * angle / voxel
+
+
+def test_draped_knit_volume_marches_its_layers_without_seams(knit_bundle, tmp_path):
+    """The marched knit volume (per-light and key light) on the draped panel against its twin per pixel.
+
+    The layers are read at tile coordinates shifted along each pixel's view ray and wrapped (``fract``) in
+    every layer: a seam at the tile borders, or layers read without their shift, would show here."""
+    from loomlight.addon.nodes import knit_shells, knit_volume
+    from loomlight.precompute import bundle
+
+    parts = garment_scene()
+    garment, lights, camera = parts["garment"], parts["lights"], parts["camera"]
+    knit_shells.ensure_modifier(garment, layers=1, thickness=KV_THICKNESS)  # the probes see the drawn surface
+    p = garment_passes(parts, tmp_path)
+    b = bundle.open(knit_bundle)
+    mask, border = interior(p), border_pixels(p, KV_TILING)
+    mat = knit_volume.build_volume_material(b, bpy.context.scene, tiling=KV_TILING, uv_scale=(1.2, 1.2),
+                                            steps=KV_LAYERS)
+    garment.data.materials.append(mat)
+    node = mat.node_tree.nodes[knit_volume.GROUP_NODE]
+    node.inputs["Strength"].default_value = KV_DENSITY
+    node.inputs["Shadow Casting"].default_value = 0.0  # the garment's shadow on itself is not the twin's
+    bpy.context.view_layer.update()
+    render = render_layers(tmp_path / "knit-per-light.exr")["Combined"][..., :3]
+    ref, fp = knit_twin(p, b, lights, camera)
+    assert fp.reshape(mask.shape)[mask].max() < 1.0, "level 0 everywhere"
+    assert srgb(ref)[mask].mean() > 0.1 and srgb(ref)[mask].std() > 0.03, "lit, with the knit's structure"
+    _, s = report(f"knit volume garment, per-light, {LIGHTS} lights", render, ref, mask, border)
+    # Measured: mean 0.13/255 (per-light), 0.19/255 (key light); 0.5–0.7 % of the pixels above 3/255, most
+    # on tile borders, where a Closest read at a texel edge can fall either way (the AOV's UV against the GPU's).
+    assert s["mean"] < 1.5 and s["above3"] < 0.05
+    assert s["border"] < 1.5 * s["inner"] + 1.0, "tile borders no worse than the rest: no seams"
+    assert s["halves_render"] == pytest.approx(s["halves_twin"], rel=0.03)
+
+    tree = mat.node_tree
+    tree.links.new(node.outputs["Key Light"], tree.nodes["EEVEE Output"].inputs["Surface"])
+    key = render_layers(tmp_path / "knit-key.exr")["Combined"][..., :3]
+    key_ref, _ = knit_twin(p, b, lights, camera, key_light=bpy.context.scene.objects[mat.loomlight.key_light])
+    _, k = report("knit volume garment, key light", key, key_ref, mask, border)
+    assert k["mean"] < 1.5 and k["above3"] < 0.05 and k["border"] < 1.5 * k["inner"] + 1.0
+    scene = bpy.context.scene  # Cycles renders the Key Light output: region means as EEVEE's key light
+    scene.render.engine, scene.cycles.device, scene.cycles.samples = 'CYCLES', 'CPU', 16
+    scene.cycles.use_denoising = False
+    scene.render.filter_size = 1.5
+    cycles = render_layers(tmp_path / "knit-cycles.exr")["Combined"][..., :3]
+    block = float(np.nanmax(np.abs(region_means(cycles, mask) - region_means(key, mask)))) * 255
+    print(f"knit volume garment: Cycles vs EEVEE key light, largest 8×8 block mean difference {block:.2f}/255")
+    assert block < 6.0
+    scene.render.engine, scene.render.filter_size = 'BLENDER_EEVEE', 0.0
+
+    # Reading each layer where the ray crosses it matters: the same group with the shift cut off (the steps'
+    # Parallax unlinked) is measurably off the twin.
+    group = node.node_tree
+    for n in group.nodes:
+        if n.bl_idname == "ShaderNodeGroup" and n.node_tree is not None and \
+                n.node_tree.name.startswith(knit_volume.STEP_PREFIX):
+            for link in list(n.inputs["Parallax"].links):
+                group.links.remove(link)
+    tree.links.new(node.outputs["Per-Light"], tree.nodes["EEVEE Output"].inputs["Surface"])
+    unshifted = render_layers(tmp_path / "knit-unshifted.exr")["Combined"][..., :3]
+    _, o = report("knit volume garment, layers without their shift", unshifted, ref, mask, border)
+    assert o["mean"] > 2.0 * s["mean"] + 0.5

@@ -10,10 +10,12 @@ Standard: the 8-bit pixels must be within 2/255 of the twin's sRGB values.
 """
 
 import importlib
+import math
 
 import bpy
 import numpy as np
 import pytest
+from mathutils import Matrix
 
 from tests.addon import _cloth
 from tests.precompute import knit_volumes as kv
@@ -45,7 +47,7 @@ def apply_volume(bundle_path, obj):
 
 
 def test_apply_adds_modifier_and_material_idempotently_and_remove_takes_both(knit_bundle):
-    from loomlight.addon.nodes import knit_shells
+    from loomlight.addon.nodes import knit_shells, knit_volume
 
     bpy.ops.mesh.primitive_plane_add(size=2)
     plane = bpy.context.object
@@ -53,18 +55,28 @@ def test_apply_adds_modifier_and_material_idempotently_and_remove_takes_both(kni
     mat = plane.active_material
     assert mat.name == "Knit Volume (knit-test)" and mat.loomlight.kind == 'VOLUME'
     mod = knit_shells.shells_modifier(plane)
-    assert mod is not None and knit_shells.modifier_input(mod, "Layers") == 8
+    # Layers As = Marched (the default): one surface, the material marches the panel's 8 layers
+    assert mod is not None and knit_shells.modifier_input(mod, "Layers") == 1
+    assert knit_volume.marched_steps(mat) == 8
     groups = sorted(g.name for g in bpy.data.node_groups)
     counts = (len(bpy.data.materials), len(bpy.data.images), len(plane.modifiers))
     assert apply_volume(knit_bundle, plane) == {'FINISHED'}
     assert plane.active_material == mat and len(plane.material_slots) == 1
     assert sorted(g.name for g in bpy.data.node_groups) == groups
     assert (len(bpy.data.materials), len(bpy.data.images), len(plane.modifiers)) == counts
-    # the layers: K copies of the mesh, depth attribute inside first
+    # Layers As = Shells: K copies of the mesh, depth attribute inside first, the material marches none
+    bpy.context.scene.loomlight_knit.method = 'SHELLS'
+    try:
+        assert apply_volume(knit_bundle, plane) == {'FINISHED'}
+    finally:
+        bpy.context.scene.loomlight_knit.method = 'MARCH'
+    assert knit_volume.marched_steps(plane.active_material) == 1
     dg = bpy.context.evaluated_depsgraph_get()
     mesh = plane.evaluated_get(dg).to_mesh()
     depth = np.array([d.value for d in mesh.attributes["loomlight_depth"].data])
+    thickness = np.array([d.value for d in mesh.attributes["loomlight_thickness"].data])
     assert len(mesh.polygons) == 8 and np.all(np.diff(depth) >= 0) and depth[0] == pytest.approx(1 / 16)
+    assert np.allclose(thickness, knit_shells.modifier_input(mod, "Thickness"))
     plane.evaluated_get(dg).to_mesh_clear()
     assert bpy.ops.loomlight.remove_material() == {'FINISHED'}
     assert knit_shells.shells_modifier(plane) is None and len(plane.data.materials) == 0
@@ -94,17 +106,28 @@ def test_register_unregister_leave_nothing_behind(source_addon, state):
     source_package.register()  # the module fixture's state for the tests after this one
 
 
-def scene_with_volume(bundle_path, sun_rotation, *, per_light=True):
+def scene_with_volume(bundle_path, sun_rotation, *, per_light=True, method="MARCH", tilt=0.0, thickness=0.05):
+    """The knit volume on the test plane: LAYERS layers marched on one surface (MARCH; BARE: on the plane
+    itself, no Knit Shells modifier) or as LAYERS meshes (SHELLS).
+
+    ``tilt`` (degrees) turns the plane about x, its length stretched by 1 / cos so that it still fills
+    the view with one pixel per texel row: the view then crosses the layers obliquely (parallax).
+    """
     from loomlight.addon.nodes import knit_shells, knit_volume
     from loomlight.precompute import bundle
 
     plane, sun = _cloth.plane_scene(SIZE, sun_rotation=sun_rotation, strength=3.0)
+    length = 2.0 / math.cos(math.radians(tilt))
+    if tilt:
+        plane.data.transform(Matrix.Diagonal((1.0, length / 2.0, 1.0, 1.0)))
+        plane.rotation_euler = (math.radians(tilt), 0.0, 0.0)
     b = bundle.open(bundle_path)
+    marched = method in ("MARCH", "BARE")
     mat = knit_volume.build_volume_material(b, bpy.context.scene, tiling=TILING, interpolation='Closest',
-                                            uv_scale=(2.0, 2.0))
+                                            uv_scale=(2.0, length), steps=LAYERS if marched else 1)
     plane.data.materials.append(mat)
-    mod = knit_shells.ensure_modifier(plane, layers=LAYERS, thickness=0.05)
-    knit_shells.set_modifier_input(mod, "Layers", LAYERS)
+    if method != "BARE":  # BARE: the marched material on the mesh alone (an asset dropped before Fit)
+        knit_shells.ensure_modifier(plane, layers=1 if marched else LAYERS, thickness=thickness)
     node = mat.node_tree.nodes[knit_volume.GROUP_NODE]
     node.inputs["Shadow Casting"].default_value = 0.0  # the plane's own shadow map stays out of the comparison
     if not per_light:
@@ -113,27 +136,56 @@ def scene_with_volume(bundle_path, sun_rotation, *, per_light=True):
     return b, sun, mat
 
 
-def twin(b, sun):
+def twin(b, sun, plane=None, thickness=0.0):
+    """The CPU twin's sRGB image of the scene (:func:`scene_with_volume`; ``plane``: its tangent frame)."""
     from loomlight.precompute import shading
 
     volshade = importlib.import_module("loomlight.precompute.volume.shade")
-
-    light = np.array(sun.matrix_world.to_3x3().col[2])
+    frame = np.eye(3) if plane is None else np.array(plane.matrix_world.to_3x3())  # columns T, B, N
+    light = frame.T @ np.array(sun.matrix_world.to_3x3().col[2])
+    view = frame.T @ np.array([0.0, 0.0, 1.0])
+    length = 2.0 / max(float(frame[2, 2]), 1e-9)  # the plane's length along v (2 / cos tilt)
+    uv = shading.pixel_uvs(SIZE, SIZE)
+    # where each pixel's ray crosses the middle of the volume: half the thickness up the normal
+    uv = uv + np.array([0.0, 0.5 * thickness * view[1] / view[2] / length])
     e = sun.data.energy * np.array(sun.data.color)
-    colour, _ = volshade.shells(b.volume, shading.pixel_uvs(SIZE, SIZE), light, (0.0, 0.0, 1.0), layers=LAYERS,
-                                tiling=TILING, materials=volshade.KnitMaterials.from_bundle(b), irradiance=e,
+    colour, _ = volshade.shells(b.volume, uv, light, view, layers=LAYERS, tiling=TILING,
+                                height=(thickness / 2.0, thickness / length),
+                                materials=volshade.KnitMaterials.from_bundle(b), irradiance=e,
                                 interpolation="closest", footprint=1.0)
     return np.round(shading.to_srgb(colour) * 255.0) / 255.0
 
 
 @pytest.mark.slow
-def test_eevee_render_of_a_flat_patch_matches_the_cpu_twin(knit_bundle, tmp_path):
-    b, sun, mat = scene_with_volume(knit_bundle, (40.0, 0.0, 30.0))
+@pytest.mark.parametrize("method", ["MARCH", "SHELLS", "BARE"])
+def test_eevee_render_of_a_flat_patch_matches_the_cpu_twin(knit_bundle, tmp_path, method):
+    b, sun, mat = scene_with_volume(knit_bundle, (40.0, 0.0, 30.0), method=method)
     assert mat.loomlight.light_mode == 'PER_LIGHT'
     ref = twin(b, sun)
-    _gpu, diff = _cloth.render_against(tmp_path / "knit.png", ref, "knit volume per-light")
+    _gpu, diff = _cloth.render_against(tmp_path / "knit.png", ref, f"knit volume per-light, {method}")
     assert ref.max() > 0.2 and ref.std() > 0.02, "the patch should show its structure"
     assert diff.max() <= TOLERANCE + 1e-6
+
+
+#: Tilt and thickness that put every layer's read of every pixel on a texel centre of the 16² slices:
+#: at height h the ray is h · tan(tilt) further along the plane, 16 · h · sin(tilt) texel rows
+#: (the plane's texels are 1 / (16 cos) long): 2 rows per layer, 4 from the base to the middle.
+TILT = 45.0
+TILTED_THICKNESS = 2.0 * LAYERS / (16.0 * math.sin(math.radians(TILT)))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("method", ["MARCH", "SHELLS"])
+def test_oblique_view_reads_each_layer_where_the_ray_crosses_it(knit_bundle, tmp_path, method):
+    """Parallax: the marched layers and the shell meshes against the twin, seen at 45° (both must shift)."""
+    b, sun, mat = scene_with_volume(knit_bundle, (40.0, 0.0, 30.0), method=method, tilt=TILT,
+                                    thickness=TILTED_THICKNESS)
+    ref = twin(b, sun, bpy.data.objects["Plane"], TILTED_THICKNESS)
+    flat = twin(b, sun, bpy.data.objects["Plane"], 0.0)  # what a read without parallax would give
+    gpu, diff = _cloth.render_against(tmp_path / "oblique.png", ref, f"knit volume at 45°, {method}")
+    rows = slice(8, SIZE - 8)  # the layers' projections end up to 7 rows apart near the plane's edges
+    assert np.abs(flat - ref)[rows].mean() > 5 * TOLERANCE, "the test should see the parallax"
+    assert diff[rows].max() <= TOLERANCE + 1e-6
 
 
 @pytest.mark.slow
@@ -298,13 +350,16 @@ def test_the_panel_section_edits_the_active_objects_shells(knit_bundle):
     log = []
     knit_panel.draw_knit(_Layout(log), bpy.context)
     knit = bpy.context.scene.loomlight_knit
-    assert {n for d, n, _ in log if d == knit} == {"layers", "thickness", "thickness_group", "two_pass", "chart",
-                                                   "diffuse"}
+    assert {n for d, n, _ in log if d == knit} == {"layers", "method", "thickness", "thickness_group", "two_pass",
+                                                   "chart", "diffuse"}
     assert ("operator", "loomlight.set_knit_chart", None) in log
     mod = knit_shells.shells_modifier(plane)
-    shown = {text: (d, n) for d, n, text in log if text in knit_panel.SHELL_INPUTS}
-    assert set(shown) == set(knit_panel.SHELL_INPUTS)
-    data, name = shown["Layers"]
+    # a marching material: the modifier's Layers are the drawn surfaces, the marched layers are said
+    texts = {"Surfaces", *knit_panel.SHELL_INPUTS[1:]}
+    shown = {text: (d, n) for d, n, text in log if text in texts}
+    assert set(shown) == texts
+    assert any(d == "label" and n == "8 layers marched per surface" for d, n, _ in log)
+    data, name = shown["Surfaces"]
     setattr(data, name, 5)  # what the panel's field writes reaches the modifier
     assert knit_shells.modifier_input(mod, "Layers") == 5
     assert any(d == "label" and n.startswith("Chart: none") for d, n, _ in log)

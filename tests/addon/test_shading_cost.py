@@ -296,24 +296,35 @@ def test_svbrdf_group_reads_one_level_and_no_tap_per_light(svbrdf_bundle):
     assert not [n for n, k in keys.items() if counts[k] > 1], "nodes computing the same thing"
 
 
-def test_knit_volume_reads_one_level_per_layer_pixel(source_addon, tmp_path):
+@pytest.mark.parametrize("steps", [1, 8])
+def test_knit_volume_reads_one_level_per_layer_pixel(source_addon, tmp_path, steps):
     from loomlight.addon.nodes import knit_volume
     from tests.precompute import knit_volumes as kv
 
     b = _bundle(kv.write_bundle(kv.stitch_like(shape=(4, 16, 16)), tmp_path / "knit.loom"))
     assert len(b.volume.levels) > 2
-    mat = knit_volume.build_volume_material(b, bpy.context.scene)
+    mat = knit_volume.build_volume_material(b, bpy.context.scene, steps=steps)
     tree = mat.node_tree.nodes[knit_volume.GROUP_NODE].node_tree
-    level_uses = [n for n in tree.nodes if n.bl_idname == "ShaderNodeGroup" and n.node_tree is not None
-                  and n.node_tree.name.startswith(knit_volume.LEVEL_PREFIX)]
-    assert len(level_uses) == 1, "one (dithered) level read, not the two levels mixed"
+
+    def uses(t, prefix):
+        return [n for n in t.nodes if n.bl_idname == "ShaderNodeGroup" and n.node_tree is not None
+                and n.node_tree.name.startswith(prefix)]
+    step_uses = uses(tree, knit_volume.STEP_PREFIX)
+    assert len(step_uses) == steps and len({n.node_tree for n in step_uses}) == 1, "one shared group per step"
+    level_uses = uses(step_uses[0].node_tree, knit_volume.LEVEL_PREFIX)
+    assert len(level_uses) == 1, "one (dithered) level read per step, not the two levels mixed"
     level = level_uses[0].node_tree
     q = len([s for s in level.interface.items_tree if s.in_out == 'OUTPUT' and s.name.endswith(" A")])
     reads = [n for n in level.nodes if n.bl_idname == "ShaderNodeTexImage"]
     assert len(reads) == 1 + 2 * q, "the level table and two z-slices per field group"
-    assert not any(n.bl_idname == "ShaderNodeTexImage" for n in tree.nodes)
+    assert not any(n.bl_idname == "ShaderNodeTexImage" for t in (tree, step_uses[0].node_tree) for n in t.nodes)
     per_light, key = _light_and_key_paths(tree)
-    assert level_uses[0].name not in per_light | key, "the fields are read once, before the per-light part"
+    assert not {n.name for n in step_uses} & (per_light | key), "the fields are read once, before the per-light part"
+    light = Counter(n.node_tree.name for n in tree.nodes if n.bl_idname == "ShaderNodeGroup"
+                    and n.node_tree is not None and n.node_tree.name.startswith(knit_volume.LIGHT_PREFIX))
+    # Per-Light: one group holding every step (the light's shadow weights once); Key Light: one group per
+    # step, summed (Cycles' SVM stack holds one step's fields at a time, not eight).
+    assert sorted(light.values()) == ([2] if steps == 1 else [1, steps])
 
 
 # -- the benchmark scene and worker ---------------------------------------------------------------------------------

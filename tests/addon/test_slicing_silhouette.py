@@ -64,9 +64,13 @@ def test_the_slicer_shows_no_background_where_the_default_shells_see_between_lay
     thesis = silhouette.see_through(
         silhouette.shell_coverage(levels, sleeve, origins, direction, layers, lam=lam, compensate=False).reshape(
             shells.shape[:2]), ref[..., 3])
+    marched, _ = scene.shells_render(jersey, obj, sleeve, marched=True)
+    r = silhouette.see_through(marched[..., 3], ref[..., 3])
+    result["marched"] = (r.fraction, r.mask[rim & inside].sum() / (rim & inside).sum())
     print({k: tuple(round(float(x), 3) for x in v) for k, v in result.items()}, "thesis shells", thesis.fraction)
     assert (ref[..., 3] > 0.5).sum() > 0.3 * view.size ** 2
     assert result["shells"][0] > 0.08 and result["shells"][1] > 0.3    # gaps, mostly at the rim
     assert result["slicer"][0] <= 0.01 and result["slicer"][1] <= 0.02
     assert result["slicer"][0] < result["shells"][0] / 10
+    assert result["slicer"][0] < result["marched"][0] / 10  # one drawn surface: its own rim, no better
     assert thesis.fraction > result["shells"][0]                        # compensation narrows the gaps, no more

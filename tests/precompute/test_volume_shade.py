@@ -207,6 +207,32 @@ def test_shells_composite_inside_first():
     np.testing.assert_allclose(colour[0], expect, rtol=1e-12)
 
 
+def test_oblique_layers_are_read_where_the_view_ray_crosses_them():
+    """Parallax: a ray through the middle of the box, intersected with each layer's plane in 3D."""
+    vol = kv.stitch_like(shape=(4, 8, 8))  # box 1 × 1 × 0.5 in tile units
+    uv = np.array([[0.31, 0.27], [0.8, 0.55]])
+    light, view = unit([0.3, 0.1, 0.9]), unit([0.5, -0.3, 0.6])
+    height = 0.5  # the box's thickness in UV units (tiling 1, one tile per UV unit)
+    k = 6
+    for layers, steps in ((k, 1), (1, k), (2, k // 2)):
+        colour, cover = volshade.shells(vol, uv, light, view, layers=layers, steps=steps, height=height,
+                                        materials=MATS)
+        expect, clear = np.zeros((2, 3)), np.ones(2)
+        mid = np.column_stack([uv, np.full(2, 0.25)])  # where the pixel's ray crosses the box's middle
+        for layer in range(k):  # inside first
+            z = (layer + 0.5) / k * 0.5
+            p = mid + (z - 0.25) / view[2] * view  # the point of the ray at height z
+            r = volshade.shade(vol, p, light, view, materials=MATS, spacing=1 / (k * view[2]))
+            expect = r.opacity[:, None] * r.radiance + (1 - r.opacity[:, None]) * expect
+            clear *= 1 - r.opacity
+        np.testing.assert_allclose(colour, expect, rtol=1e-12, err_msg=f"{layers} x {steps}")
+        np.testing.assert_allclose(cover, 1 - clear, rtol=1e-12)
+    flat, _ = volshade.shells(vol, uv, light, view, layers=k, materials=MATS)
+    assert np.abs(flat - colour).max() > 0.01, "the shift must matter for this volume"
+    with pytest.raises(InputError, match="steps"):
+        volshade.shells(vol, uv, light, view, layers=1, steps=0)
+
+
 def test_atlas_texels_hold_the_fields_at_their_documented_addresses():
     vol = kv.stitch_like(shape=(4, 8, 8))
     fields = volshade.level_fields(vol, MATS)
