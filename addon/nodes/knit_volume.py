@@ -10,8 +10,8 @@ The K layers of the thesis's shells (9.2.2) are drawn one of two ways,
   shift ``rise · thickness · (v_x, v_y) / v_z``, the thickness per vertex
   from the ``loomlight_thickness`` attribute), composited front to back.
   On a flat patch this is exactly what K meshes show; EEVEE shades one
-  Blended surface instead of K (1.2–1.5× a Principled BSDF against
-  2.5–5×, ``docs/benchmarks.md``). Silhouettes are those of the one surface.
+  Blended surface instead of K (1.2–1.4× a Principled BSDF against
+  2.6–5.4×, ``docs/benchmarks.md``). Silhouettes are those of the one surface.
 * **Shells** (steps = 1): K meshes, one layer each, blended inside first.
 
 Per step of a drawn layer (:mod:`.knit_shells`: the layer's depth, share
@@ -196,6 +196,15 @@ def build(bundle, volume, atlas_img, table_img, *, name: str, interpolation: str
         light_group = build_light_group(name.replace(GROUP_PREFIX, LIGHT_PREFIX, 1), dirs, n_shadow, steps)
         suffix = (lambda j: f" {j}") if steps > 1 else (lambda j: "")
 
+        def feed_step(node, step, weight, suffix=""):
+            """Link step ``step``'s fields and ``weight`` into light-group node ``node`` (its inputs + ``suffix``)."""
+            g.feed(node.inputs["Weight" + suffix], weight)
+            for socket in ("Direction", "Diffuse", "Specular", "Exponent"):
+                g.feed(node.inputs[socket + suffix], step.outputs[socket])
+            for kk in range(n_shadow):
+                g.feed(node.inputs[f"Shadow {kk}{suffix}"], step.outputs[f"Shadow {kk}"])
+                g.feed(node.inputs[f"Shadow {kk} A{suffix}"], step.outputs[f"Shadow {kk} A"])
+
         def radiance(l, e, label="Banks"):
             """E · Σ_j weight_j Σ w_i f_i / π · (k_d D + k_s S) · tint / coverage toward a world direction ``l``."""
             node = g.node("ShaderNodeGroup", label=label)
@@ -204,12 +213,7 @@ def build(bundle, volume, atlas_img, table_img, *, name: str, interpolation: str
                                   ("View", v_t), ("Diffuse Power", gi.outputs["Diffuse Power"]), ("Tint", tint)):
                 g.feed(node.inputs[socket], value)
             for j, (step, weight) in enumerate(steps_out):
-                g.feed(node.inputs["Weight" + suffix(j)], weight)
-                for socket in ("Direction", "Diffuse", "Specular", "Exponent"):
-                    g.feed(node.inputs[socket + suffix(j)], step.outputs[socket])
-                for kk in range(n_shadow):
-                    g.feed(node.inputs[f"Shadow {kk}{suffix(j)}"], step.outputs[f"Shadow {kk}"])
-                    g.feed(node.inputs[f"Shadow {kk} A{suffix(j)}"], step.outputs[f"Shadow {kk} A"])
+                feed_step(node, step, weight, suffix(j))
             return g.scale(node.outputs["Radiance"], inv)
 
         # The Key Light output (Cycles, older Blender) sums, step by step, one single-step light group and
@@ -225,14 +229,9 @@ def build(bundle, volume, atlas_img, table_img, *, name: str, interpolation: str
                 node = g.node("ShaderNodeGroup", label=f"key light, step {j}")
                 node.node_tree = key_group
                 for socket, value in (("Light", l_t), ("Irradiance", e), ("View", v_t),
-                                      ("Diffuse Power", gi.outputs["Diffuse Power"]), ("Tint", tint),
-                                      ("Weight", weight)):
+                                      ("Diffuse Power", gi.outputs["Diffuse Power"]), ("Tint", tint)):
                     g.feed(node.inputs[socket], value)
-                for socket in ("Direction", "Diffuse", "Specular", "Exponent"):
-                    g.feed(node.inputs[socket], step.outputs[socket])
-                for kk in range(n_shadow):
-                    g.feed(node.inputs[f"Shadow {kk}"], step.outputs[f"Shadow {kk}"])
-                    g.feed(node.inputs[f"Shadow {kk} A"], step.outputs[f"Shadow {kk} A"])
+                feed_step(node, step, weight)
                 part = g.vadd(node.outputs["Radiance"], g.scale(step.outputs["Ambient"], weight))
                 total = part if total is None else g.vadd(total, part)
             return g.scale(total, inv)

@@ -356,6 +356,11 @@ def build_brdf_material(b, scene, *, name=None, key_light=None, uv_scale=None, f
         _fill(m, group, None, scene, key_light, opts)
         if b.is_mesh:
             btf_cloth.configure_material(m)
+        elif hasattr(m, "use_transparent_shadow"):
+            # A heightfield's BRDF level is opaque (transparency 0), but the group's Transparent mix makes
+            # EEVEE evaluate it in every shadow-map update: 0.4x a Principled BSDF's render time with 4 lights
+            # (docs/benchmarks.md, "Shading at 512²"). Opaque shadows cast the same shadow.
+            m.use_transparent_shadow = False
 
     return _material(mat, name or material_name(label, 'BRDF'), 'BRDF', brdf_level.BUILDER, b, key_light, fill,
                      None, uv_scale)

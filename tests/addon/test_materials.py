@@ -297,3 +297,30 @@ def test_panel_draws_every_setting_and_the_mode(tiny_bundle):
                  "loomlight.bake", "loomlight.apply_material", "loomlight.remove_material"):
         assert name in log
     assert any(text.startswith("EEVEE") for text in log), "the light mode is shown"
+
+
+@pytest.mark.slow
+def test_heightfield_brdf_level_casts_opaque_shadows_as_its_transparent_ones(tiny_bundle, tmp_path):
+    """The heightfield's BRDF level is opaque, so it skips EEVEE's transparent-shadow evaluation (issue 16:
+    0.4× a Principled BSDF's render time with 4 lights); the shadow it casts must be the same."""
+    from loomlight.addon.nodes import materials
+    from loomlight.precompute import bundle
+
+    scene = bpy.context.scene
+    _cloth.plane_scene(24, sun_rotation=(30.0, 0.0, 0.0), strength=3.0)
+    caster = bpy.context.object
+    caster.scale = (0.4, 0.4, 1.0)
+    caster.location.z = 0.5
+    bpy.ops.mesh.primitive_plane_add(size=4)  # the ground the shadow falls on
+    ground = bpy.context.object
+    ground.data.materials.append(bpy.data.materials.new("ground"))
+    mat = materials.build_brdf_material(bundle.open(tiny_bundle), scene)
+    caster.data.materials.append(mat)
+    assert mat.use_transparent_shadow is False
+    opaque = _cloth.render_png(tmp_path / "opaque.png")
+    mat.use_transparent_shadow = True
+    transparent = _cloth.render_png(tmp_path / "transparent.png")
+    caster.visible_shadow = False
+    unshadowed = _cloth.render_png(tmp_path / "none.png")
+    assert (np.abs(unshadowed - opaque).max(axis=-1) > 0.05).mean() > 0.02, "the shadow should be in the picture"
+    assert np.abs(opaque - transparent).max() <= 1.0 / 255.0 + 1e-6
